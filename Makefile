@@ -1,0 +1,44 @@
+# daaam — `make demo` runs the pipeline on the embedded default input, `make test` runs the tests.
+# Both install what they need first (a .venv in this folder).
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+CACHE := $(CURDIR)/.cache
+export HF_HUB_OFFLINE := 1
+export TRANSFORMERS_OFFLINE := 1
+export HF_HOME := $(CACHE)/hf
+export MPLCONFIGDIR := $(CACHE)/matplotlib
+export MESA_SHADER_CACHE_DIR := $(CACHE)/mesa
+export XDG_CACHE_HOME := $(CACHE)/xdg
+export OPENBLAS_NUM_THREADS := 1
+export OMP_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
+DEMO_OUT ?= demo_out
+
+.PHONY: install test demo bench lint clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -c "import open3d, gtsam, rosbags, pyarrow" 
+	touch $(STAMP)
+
+test: install
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+demo: install
+	bash scripts/demo.sh $(DEMO_OUT)
+
+bench: install
+	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+lint: install
+	$(BIN)/ruff check daaam_cli tests benchmarks
+
+clean:
+	rm -rf $(VENV) $(CACHE) $(DEMO_OUT)

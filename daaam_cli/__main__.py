@@ -1,0 +1,3 @@
+from daaam_cli.cli.main import entry
+
+entry()

@@ -1,0 +1,169 @@
+"""Self-describing Parquet tables.
+
+Every table carries a JSON header under the file-metadata key ``daaam`` with the artifact
+``format`` name, its ``schema_version`` (``MAJOR.MINOR``), the ``producer`` (tool name and
+version), the ``config_hash`` of the stage that wrote it, and free ``extra`` fields.
+
+Compatibility rule: a reader accepts any file whose major version equals the one it was
+written for (minor versions only add columns); a different major is refused with a message
+saying which version was found and how to regenerate the artifact.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from daaam_cli import __version__
+from daaam_cli.artifacts.atomic import atomic_path
+from daaam_cli.errors import ArtifactError
+
+HEADER_KEY = b"daaam"
+
+
+@dataclass(frozen=True)
+class TableHeader:
+    format: str
+    schema_version: str
+    producer: str = f"daaam {__version__}"
+    config_hash: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> bytes:
+        return json.dumps(
+            {
+                "format": self.format,
+                "schema_version": self.schema_version,
+                "producer": self.producer,
+                "config_hash": self.config_hash,
+                "extra": self.extra,
+            },
+            default=str,
+        ).encode()
+
+    @staticmethod
+    def from_json(blob: bytes) -> TableHeader:
+        data = json.loads(blob)
+        return TableHeader(
+            format=data["format"],
+            schema_version=data["schema_version"],
+            producer=data.get("producer", ""),
+            config_hash=data.get("config_hash", ""),
+            extra=data.get("extra", {}),
+        )
+
+    @property
+    def major(self) -> int:
+        return int(self.schema_version.split(".")[0])
+
+
+def _with_header(schema: Any, header: TableHeader) -> Any:
+    meta = dict(schema.metadata or {})
+    meta[HEADER_KEY] = header.to_json()
+    return schema.with_metadata(meta)
+
+
+def write_table(path: Path, table: Any, header: TableHeader, compression: str = "zstd") -> None:
+    """Write a pyarrow table atomically with ``header`` in its file metadata."""
+    import pyarrow.parquet as pq
+
+    table = table.replace_schema_metadata(_with_header(table.schema, header).metadata)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression=compression)
+
+
+class TableWriter:
+    """Streaming, atomic Parquet writer (one row group per ``write`` call).
+
+    Use as a context manager; the file appears under its final name only when the block
+    exits without an exception.
+    """
+
+    def __init__(self, path: Path, schema: Any, header: TableHeader, compression: str = "zstd"):
+        self.path = Path(path)
+        self.schema = _with_header(schema, header)
+        self.compression = compression
+        self._ctx: Any = None
+        self._writer: Any = None
+        self.rows = 0
+
+    def __enter__(self) -> TableWriter:
+        import pyarrow.parquet as pq
+
+        self._ctx = atomic_path(self.path)
+        tmp = self._ctx.__enter__()
+        self._writer = pq.ParquetWriter(tmp, self.schema, compression=self.compression)
+        return self
+
+    def write(self, columns: dict[str, Any]) -> None:
+        import pyarrow as pa
+
+        batch = pa.Table.from_pydict(columns, schema=self.schema)
+        self._writer.write_table(batch)
+        self.rows += batch.num_rows
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        try:
+            self._writer.close()
+        finally:
+            self._ctx.__exit__(exc_type, exc, tb)
+
+
+def read_header(path: Path) -> TableHeader:
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"artifact '{path}' does not exist")
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except Exception as exc:  # pyarrow raises several types for corrupt files
+        raise ArtifactError(f"artifact '{path}' is not a readable Parquet file: {exc}") from None
+    if HEADER_KEY not in meta:
+        raise ArtifactError(f"artifact '{path}' has no daaam header; it was not written by daaam")
+    return TableHeader.from_json(meta[HEADER_KEY])
+
+
+def check_header(path: Path, expected_format: str, supported_major: int) -> TableHeader:
+    """Read and validate the header; refuse another format or an incompatible major."""
+    header = read_header(path)
+    if header.format != expected_format:
+        raise ArtifactError(
+            f"artifact '{path}' is a '{header.format}' table, expected '{expected_format}'"
+        )
+    if header.major != supported_major:
+        raise ArtifactError(
+            f"artifact '{path}' has schema {header.format} v{header.schema_version} "
+            f"(written by {header.producer}); this daaam reads v{supported_major}.x — "
+            "rerun the stage that produced it with --force"
+        )
+    return header
+
+
+def read_table(path: Path, expected_format: str, supported_major: int, columns: list[str] | None = None) -> Any:
+    import pyarrow.parquet as pq
+
+    check_header(path, expected_format, supported_major)
+    try:
+        return pq.read_table(path, columns=columns)
+    except Exception as exc:
+        raise ArtifactError(f"artifact '{path}' could not be read: {exc}") from None
+
+
+def iter_batches(
+    path: Path, expected_format: str, supported_major: int, columns: list[str] | None = None, batch_size: int = 64
+) -> Iterator[Any]:
+    """Stream record batches of a table (memory bounded by ``batch_size`` rows)."""
+    import pyarrow.parquet as pq
+
+    check_header(path, expected_format, supported_major)
+    try:
+        pf = pq.ParquetFile(path)
+        yield from pf.iter_batches(batch_size=batch_size, columns=columns)
+    except ArtifactError:
+        raise
+    except Exception as exc:
+        raise ArtifactError(f"artifact '{path}' could not be read: {exc}") from None

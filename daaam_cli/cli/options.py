@@ -1,0 +1,80 @@
+"""Options every command shares, injected by :func:`command` into each command's signature."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+
+@dataclass
+class GlobalOptions:
+    config: Path | None = None
+    set: list[str] = field(default_factory=list)
+    force: bool = False
+    verbose: int = 0
+    debug: bool = False
+
+    def load_config(self) -> Any:
+        from daaam_cli.configuration import load_config
+
+        return self.load_config_for(None)
+
+    def load_config_for(self, run: Path | None) -> Any:
+        """Defaults ← the run's saved config (if any) ← ``--config`` ← ``--set``."""
+        from daaam_cli.configuration import load_config
+
+        base = None
+        if run is not None:
+            saved = Path(run) / "config.yaml"
+            if saved.is_file():
+                import yaml
+
+                base = yaml.safe_load(saved.read_text()) or None
+        return load_config(self.config, self.set, base=base)
+
+
+_COMMON = [
+    inspect.Parameter("config", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=Annotated[
+        Optional[Path], typer.Option("--config", help="YAML config merged over configs/default.yaml.",
+                                     rich_help_panel="Common options")]),
+    inspect.Parameter("set_", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=Annotated[
+        Optional[list[str]], typer.Option("--set", help="Override a config value: key.path=value (repeatable).",
+                                          rich_help_panel="Common options")]),
+    inspect.Parameter("force", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=Annotated[
+        bool, typer.Option("--force", help="Rerun stages even if their outputs are up to date.",
+                           rich_help_panel="Common options")]),
+    inspect.Parameter("verbose", inspect.Parameter.KEYWORD_ONLY, default=0, annotation=Annotated[
+        int, typer.Option("--verbose", "-v", count=True, help="More log output (-vv for debug).",
+                          rich_help_panel="Common options")]),
+    inspect.Parameter("debug", inspect.Parameter.KEYWORD_ONLY, default=False, annotation=Annotated[
+        bool, typer.Option("--debug", help="Show tracebacks for errors.", rich_help_panel="Common options")]),
+]
+
+
+def command(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Add the common options to a command; the function receives ``opts: GlobalOptions``."""
+    sig = inspect.signature(func)
+    params = [p for p in sig.parameters.values() if p.name != "opts"]
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from daaam_cli.cli.console import setup_logging
+
+        opts = GlobalOptions(
+            config=kwargs.pop("config", None),
+            set=list(kwargs.pop("set_", None) or []),
+            force=kwargs.pop("force", False),
+            verbose=kwargs.pop("verbose", 0),
+            debug=kwargs.pop("debug", False),
+        )
+        setup_logging(opts.verbose)
+        return func(*args, opts=opts, **kwargs)
+
+    wrapper.__signature__ = sig.replace(parameters=params + _COMMON)  # type: ignore[attr-defined]
+    return wrapper

@@ -1,0 +1,32 @@
+"""Configuration of the ingest stage."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from daaam_cli.configuration import doc
+
+
+@dataclass
+class IngestConfig:
+    """How a recording is read into synchronised RGB-D frames."""
+
+    format: str = field(default="auto", metadata=doc(
+        "Source format: auto, rosbag (ROS 1 .bag / ROS 2 bag folder or .db3/.mcap), mcap, "
+        "tum, 7scenes, replica, icl."))
+    rgb_topic: str | None = field(default=None, metadata=doc("Colour image topic (auto-detected when unambiguous)."))
+    depth_topic: str | None = field(default=None, metadata=doc("Depth image topic (auto-detected when unambiguous)."))
+    camera_info_topic: str | None = field(default=None, metadata=doc("sensor_msgs/CameraInfo topic."))
+    pose_topic: str | None = field(default=None, metadata=doc(
+        "nav_msgs/Odometry or geometry_msgs/PoseStamped topic added to the transform tree."))
+    world_frame: str | None = field(default=None, metadata=doc("World frame id; default: the root of the tf tree."))
+    camera_frame: str | None = field(default=None, metadata=doc(
+        "Camera (optical) frame id; default: the image header's frame_id."))
+    sync_tolerance_s: float = field(default=0.02, metadata=doc("Max |t_rgb - t_depth| for an RGB-D pair, seconds."))
+    pose_tolerance_s: float = field(default=0.05, metadata=doc(
+        "Max distance from an image stamp to the nearest pose sample for interpolation, seconds."))
+    depth_scale: float | None = field(default=None, metadata=doc(
+        "Metres per depth unit for integer depth; default per format (1e-3 for mm, Replica 1/6553.5)."))
+    max_frames: int | None = field(default=None, metadata=doc("Stop after this many frames (None: all)."))
+    stride: int = field(default=1, metadata=doc("Keep every n-th synchronised frame."))
+    row_group_frames: int = field(default=64, metadata=doc("Frames per Parquet row group (streaming granularity)."))

@@ -17,6 +17,8 @@ class IngestConfig:
     rgb_topic: str | None = field(default=None, metadata=doc("Colour image topic (auto-detected when unambiguous)."))
     depth_topic: str | None = field(default=None, metadata=doc("Depth image topic (auto-detected when unambiguous)."))
     camera_info_topic: str | None = field(default=None, metadata=doc("sensor_msgs/CameraInfo topic."))
+    instance_topic: str | None = field(default=None, metadata=doc(
+        "Ground-truth instance-id image topic (16UC1/32SC1), e.g. from `daaam sim`; auto-detected by name."))
     pose_topic: str | None = field(default=None, metadata=doc(
         "nav_msgs/Odometry or geometry_msgs/PoseStamped topic added to the transform tree."))
     world_frame: str | None = field(default=None, metadata=doc("World frame id; default: the root of the tf tree."))
@@ -27,6 +29,8 @@ class IngestConfig:
         "Max distance from an image stamp to the nearest pose sample for interpolation, seconds."))
     depth_scale: float | None = field(default=None, metadata=doc(
         "Metres per depth unit for integer depth; default per format (1e-3 for mm, Replica 1/6553.5)."))
+    folder_rate_hz: float = field(default=30.0, metadata=doc(
+        "Frame rate assumed for dataset folders that carry no time stamps (7-Scenes, Replica, ICL)."))
     max_frames: int | None = field(default=None, metadata=doc("Stop after this many frames (None: all)."))
     stride: int = field(default=1, metadata=doc("Keep every n-th synchronised frame."))
     row_group_frames: int = field(default=64, metadata=doc("Frames per Parquet row group (streaming granularity)."))

@@ -66,6 +66,8 @@ def ingest(
     rgb_topic: Annotated[Optional[str], typer.Option("--rgb-topic")] = None,
     depth_topic: Annotated[Optional[str], typer.Option("--depth-topic")] = None,
     camera_info_topic: Annotated[Optional[str], typer.Option("--camera-info-topic")] = None,
+    instance_topic: Annotated[Optional[str], typer.Option("--instance-topic",
+                                                          help="Ground-truth instance-id images.")] = None,
     pose_topic: Annotated[Optional[str], typer.Option("--pose-topic")] = None,
     world_frame: Annotated[Optional[str], typer.Option("--world-frame")] = None,
     camera_frame: Annotated[Optional[str], typer.Option("--camera-frame")] = None,
@@ -74,15 +76,16 @@ def ingest(
     opts: GlobalOptions,
 ) -> None:
     """Read RGB, depth, intrinsics and poses into RUN/ingest/frames.parquet."""
-    from daaam_cli.ingest.stage import run_ingest, print_summary
+    from daaam_cli.cli.summaries import print_ingest_summary
+    from daaam_cli.ingest.stage import run_ingest
 
     flags = {"format": format, "rgb_topic": rgb_topic, "depth_topic": depth_topic,
-             "camera_info_topic": camera_info_topic, "pose_topic": pose_topic, "world_frame": world_frame,
+             "camera_info_topic": camera_info_topic, "instance_topic": instance_topic, "pose_topic": pose_topic, "world_frame": world_frame,
              "camera_frame": camera_frame, "max_frames": max_frames}
     opts.set = [f"ingest.{k}={v}" for k, v in flags.items() if v is not None] + opts.set
     cfg = opts.load_config_for(out)
     outcome = run_ingest(Path(src), Path(out), cfg, force=opts.force)
-    print_summary(outcome, Path(out))
+    print_ingest_summary(outcome, Path(out))
 
 
 @app.command("map", rich_help_panel=PIPELINE)
@@ -241,8 +244,6 @@ def config_keys(*, opts: GlobalOptions) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point. Known errors → one line on stderr and exit 2; tracebacks only with --debug."""
-    import click
-
     from daaam_cli.errors import DaaamError
 
     args = list(sys.argv[1:] if argv is None else argv)
@@ -262,13 +263,22 @@ def main(argv: list[str] | None = None) -> int:
 
         console.print(Text.assemble(("error: ", "bold red"), str(exc)), soft_wrap=True)
         return exc.exit_code
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except typer.Abort:
         return 130
-    except click.ClickException as exc:
-        exc.show()
-        return exc.exit_code
+    except typer.TyperException as exc:  # usage errors (typer vendors click's exceptions)
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            ctx = getattr(exc, "ctx", None)
+            if ctx is not None:
+                print(ctx.get_help())
+            return 0
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        else:
+            print(f"error: {exc}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", 2))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

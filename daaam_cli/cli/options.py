@@ -21,7 +21,6 @@ class GlobalOptions:
     debug: bool = False
 
     def load_config(self) -> Any:
-        from daaam_cli.configuration import load_config
 
         return self.load_config_for(None)
 
@@ -59,8 +58,12 @@ _COMMON = [
 
 def command(func: Callable[..., Any]) -> Callable[..., Any]:
     """Add the common options to a command; the function receives ``opts: GlobalOptions``."""
+    import typing
+
     sig = inspect.signature(func)
-    params = [p for p in sig.parameters.values() if p.name != "opts"]
+    hints = typing.get_type_hints(func, include_extras=True)  # resolve string annotations now
+    params = [p.replace(annotation=hints.get(p.name, p.annotation))
+              for p in sig.parameters.values() if p.name != "opts"]
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:

@@ -82,8 +82,10 @@ def ingest(
     flags = {"format": format, "rgb_topic": rgb_topic, "depth_topic": depth_topic,
              "camera_info_topic": camera_info_topic, "instance_topic": instance_topic, "pose_topic": pose_topic, "world_frame": world_frame,
              "camera_frame": camera_frame, "max_frames": max_frames}
-    opts.set = [f"ingest.{k}={v}" for k, v in flags.items() if v is not None] + opts.set
     cfg = opts.load_config_for(out)
+    for key, value in flags.items():  # explicit flags win over config files and --set
+        if value is not None:
+            setattr(cfg.ingest, key, value)
     outcome = run_ingest(Path(src), Path(out), cfg, force=opts.force)
     print_ingest_summary(outcome, Path(out))
 

@@ -1,0 +1,148 @@
+"""The five agent tools of the paper's appendix B, as pure functions over a SceneGraph.
+
+Each takes an optional ``at_s``: the graph is first cut to what had been observed by then
+(:meth:`SceneGraph.at`), as the authors' evaluation does. Results are plain dicts (the
+fields of a ``scene_graph.json`` object, plus ``score`` / ``distance_m``) so that the CLI
+prints them and the LLM agent receives them as JSON unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
+
+EmbedFn = Callable[[list[str]], np.ndarray]
+
+
+def _cut(graph: SceneGraph, at_s: float | None) -> SceneGraph:
+    return graph if at_s is None else graph.at(at_s)
+
+
+def object_record(o: ObjectNode) -> dict[str, Any]:
+    """The user-facing fields of an object (as in scene_graph.json, without the feature)."""
+    return {
+        "id": o.id,
+        "description": o.description,
+        "history": [{"description": h.description, "start_s": round(h.start_s, 2), "end_s": round(h.end_s, 2)}
+                    for h in o.history],
+        "position_xyz": [round(float(x), 3) for x in o.position_xyz],
+        "bbox_min_xyz": [round(float(x), 3) for x in o.bbox_min_xyz],
+        "bbox_max_xyz": [round(float(x), 3) for x in o.bbox_max_xyz],
+        "first_seen_s": round(o.first_seen_s, 2),
+        "last_seen_s": round(o.last_seen_s, 2),
+        "observation_timeline": [[round(s, 2), round(e, 2)] for s, e in o.observation_timeline],
+        "placements": [{"position_xyz": [round(float(x), 3) for x in p.position_xyz], "start_s": round(p.start_s, 2),
+                        "end_s": round(p.end_s, 2)} for p in o.placements],
+        "region_id": o.region_id,
+        "dynamic": o.dynamic,
+        "trajectory": [[round(float(x), 3) for x in row] for row in o.trajectory[:: max(1, len(o.trajectory) // 20)]],
+    }
+
+
+class FeatureIndex:
+    """Object features stacked into one matrix for fast cosine search (rebuilt per graph)."""
+
+    def __init__(self, objects: list[ObjectNode]):
+        dims = {o.feature.shape[0] for o in objects if o.feature is not None}
+        self.dim = max(dims) if dims else 0
+        self.objects = [o for o in objects if o.feature is not None and o.feature.shape[0] == self.dim]
+        if self.objects:
+            mat = np.stack([o.feature for o in self.objects]).astype(np.float32)
+            norms = np.linalg.norm(mat, axis=1, keepdims=True)
+            self.matrix = mat / np.maximum(norms, 1e-12)
+        else:
+            self.matrix = np.zeros((0, self.dim), np.float32)
+
+    def search(self, query_vec: np.ndarray, top_k: int) -> list[tuple[ObjectNode, float]]:
+        if not self.objects:
+            return []
+        q = np.asarray(query_vec, dtype=np.float32).ravel()
+        if q.shape[0] != self.dim:
+            # Text-only queries against (text ⊕ image) features: compare on the text part.
+            q = np.concatenate([q, np.zeros(self.dim - q.shape[0], np.float32)])[: self.dim]
+        q = q / max(float(np.linalg.norm(q)), 1e-12)
+        scores = self.matrix @ q
+        k = min(top_k, len(scores))
+        top = np.argpartition(-scores, k - 1)[:k]
+        top = top[np.argsort(-scores[top], kind="stable")]
+        return [(self.objects[i], float(scores[i])) for i in top]
+
+
+def semantic_search(graph: SceneGraph, query: str, embed: EmbedFn, top_k: int = 10,
+                    at_s: float | None = None, index: FeatureIndex | None = None) -> list[dict[str, Any]]:
+    """The ``top_k`` objects most similar to ``query`` (cosine of description features)."""
+    g = _cut(graph, at_s)
+    if index is None or at_s is not None:
+        index = FeatureIndex(g.objects)
+    q = embed([query])[0]
+    return [{**object_record(o), "score": round(s, 4)} for o, s in index.search(q, top_k)]
+
+
+def fragments_in_radius(graph: SceneGraph, position_xyz: list[float] | np.ndarray, radius_m: float = 2.0,
+                        at_s: float | None = None) -> list[dict[str, Any]]:
+    """Objects whose position lies within ``radius_m`` of ``position_xyz`` (nearest first)."""
+    g = _cut(graph, at_s)
+    p = np.asarray(position_xyz, dtype=np.float64)
+    out = []
+    for o in g.objects:
+        d = float(np.linalg.norm(np.asarray(o.position_xyz) - p))
+        if d <= radius_m:
+            out.append({**object_record(o), "distance_m": round(d, 3)})
+    return sorted(out, key=lambda r: r["distance_m"])
+
+
+def region_information(graph: SceneGraph, at_s: float | None = None) -> list[dict[str, Any]]:
+    """Summaries of all regions with their entry/exit positions and times."""
+    g = _cut(graph, at_s)
+    return [{
+        "id": r.id,
+        "name": r.name,
+        "description": r.description,
+        "num_places": len(r.place_ids),
+        "num_objects": len(r.object_ids),
+        "position_xyz": None if r.position_xyz is None else [round(float(x), 3) for x in r.position_xyz],
+        "visits": [{"enter_s": round(v.enter_s, 2), "exit_s": round(v.exit_s, 2),
+                    "entry_xyz": [round(float(x), 3) for x in v.entry_xyz],
+                    "exit_xyz": [round(float(x), 3) for x in v.exit_xyz]} for v in r.visits],
+        "time_spent_s": round(sum(v.exit_s - v.enter_s for v in r.visits), 2),
+    } for r in g.regions]
+
+
+def objects_in_region(graph: SceneGraph, region_id: int, query: str, embed: EmbedFn, top_k: int = 10,
+                      at_s: float | None = None) -> list[dict[str, Any]]:
+    """``semantic_search`` restricted to the objects of one region."""
+    from daaam_cli.errors import InputError
+
+    g = _cut(graph, at_s)
+    try:
+        region = g.region(region_id)
+    except KeyError:
+        known = ", ".join(str(r.id) for r in g.regions) or "none"
+        raise InputError(f"region {region_id} does not exist; known regions: {known}") from None
+    members = [o for o in g.objects if o.id in set(region.object_ids)]
+    q = embed([query])[0]
+    return [{**object_record(o), "score": round(s, 4)} for o, s in FeatureIndex(members).search(q, top_k)]
+
+
+def agent_trajectory(graph: SceneGraph, start_s: float, end_s: float, num_poses: int = 10,
+                     at_s: float | None = None) -> list[dict[str, Any]]:
+    """``num_poses`` equally spaced agent poses (position + heading) between two times."""
+    g = _cut(graph, at_s)
+    if not g.agent:
+        return []
+    t = np.array([a.t_s for a in g.agent])
+    end_s = min(end_s, float(t[-1]))
+    start_s = max(start_s, float(t[0]))
+    if end_s < start_s:
+        return []
+    out = []
+    for q in np.linspace(start_s, end_s, num_poses):
+        k = int(np.argmin(np.abs(t - q)))
+        a = g.agent[k]
+        out.append({"t_s": round(float(a.t_s), 2), "position_xyz": [round(float(x), 3) for x in a.position_xyz],
+                    "heading_deg": round(float(np.degrees(a.yaw)), 1)})
+    return out

@@ -6,7 +6,7 @@ them). Columns are documented in ``docs/artifacts.md``.
 
 File-level ``extra`` metadata: ``up_world`` (unit 3-vector of the world's up direction, or
 null when the source does not know it), ``world_frame``, ``camera_frame``, ``source``,
-``source_format``.
+``source_format``, ``streams``.
 """
 
 from __future__ import annotations
@@ -95,8 +95,13 @@ def decode_rgb(encoding: str, data: bytes, width: int, height: int) -> np.ndarra
     raise ArtifactError(f"unknown rgb encoding '{encoding}'; known: {', '.join(RGB_ENCODINGS)}")
 
 
+# The largest 16-bit value is "no reading" (saturated / out of range) in 7-Scenes and other
+# Kinect-style data; scaled it would be a bogus 65.5 m (mm) or 10 m (Replica), so it decodes to 0.
+DEPTH_U16_INVALID = 65535
+
+
 def decode_depth(encoding: str, data: bytes, unit_m: float, width: int, height: int) -> np.ndarray:
-    """(H, W) float32 metres; invalid pixels (0, NaN, inf) become 0."""
+    """(H, W) float32 metres; invalid pixels (0, 65535 in 16-bit depth, NaN, inf) become 0."""
     import cv2
 
     if encoding == "png16":
@@ -104,11 +109,13 @@ def decode_depth(encoding: str, data: bytes, unit_m: float, width: int, height: 
         if raw is None or raw.dtype != np.uint16:
             raise ArtifactError("could not decode 16-bit PNG depth image")
         depth = raw.astype(np.float32) * np.float32(unit_m)
+        depth[raw == DEPTH_U16_INVALID] = 0.0
     elif encoding == "raw_u16":
         raw = np.frombuffer(data, dtype=np.uint16)
         if raw.size != width * height:
             raise ArtifactError(f"raw_u16 depth has {raw.size} pixels, expected {width * height}")
         depth = raw.reshape(height, width).astype(np.float32) * np.float32(unit_m)
+        depth[raw.reshape(height, width) == DEPTH_U16_INVALID] = 0.0
     elif encoding == "raw_f32":
         raw = np.frombuffer(data, dtype=np.float32)
         if raw.size != width * height:

@@ -1,0 +1,230 @@
+"""Scene-graph exporters: JSON, GraphML, Spark-DSG and a top-down picture.
+
+Each writer takes a :class:`SceneGraph` and a destination path and writes atomically.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
+from daaam_cli.core.scene_graph import SceneGraph
+
+FORMATS = ("json", "graphml", "spark-dsg", "png")
+FILENAMES = {"json": "scene_graph.json", "graphml": "scene_graph.graphml", "spark-dsg": "scene_graph.sparkdsg.json",
+             "png": "scene_graph.png"}
+
+
+def write_json(graph: SceneGraph, path: Path, with_features: bool = True) -> None:
+    write_json_atomic(path, graph.to_dict(with_features=with_features))
+
+
+# -- GraphML ----------------------------------------------------------------------------------
+
+def _scalar(value: Any) -> Any:
+    """GraphML holds scalars only: lists/arrays/dicts → JSON strings, None → ''."""
+    if value is None:
+        return ""
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    return json.dumps(value, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o))
+
+
+def to_networkx(graph: SceneGraph) -> Any:
+    """A networkx graph: nodes ``object:<id>``, ``place:<id>``, ``region:<id>``, ``agent:<k>``."""
+    import networkx as nx
+
+    data = graph.to_dict(with_features=False)
+    g = nx.Graph(format="daaam.scene_graph.graphml", schema_version=data["schema_version"],
+                 time_origin_ns=str(data["time_origin_ns"]), up_world=_scalar(data["up_world"]))
+    for o in data["objects"]:
+        g.add_node(f"object:{o['id']}", layer="object", **{k: _scalar(v) for k, v in o.items()})
+    for p in data["places"]:
+        g.add_node(f"place:{p['id']}", layer="place", **{k: _scalar(v) for k, v in p.items()})
+    for r in data["regions"]:
+        g.add_node(f"region:{r['id']}", layer="region", **{k: _scalar(v) for k, v in r.items()})
+        for pid in r["place_ids"]:
+            g.add_edge(f"region:{r['id']}", f"place:{pid}", kind="region_place")
+        for oid in r["object_ids"]:
+            g.add_edge(f"region:{r['id']}", f"object:{oid}", kind="region_object")
+    for a, b in data["place_edges"]:
+        g.add_edge(f"place:{a}", f"place:{b}", kind="traversable")
+    for k, a in enumerate(data["agent"]):
+        g.add_node(f"agent:{k}", layer="agent", **{key: _scalar(v) for key, v in a.items()})
+        if k > 0:
+            g.add_edge(f"agent:{k - 1}", f"agent:{k}", kind="trajectory")
+    _unify_attribute_types(g)
+    return g
+
+
+def _unify_attribute_types(g: Any) -> None:
+    """GraphML declares one type per attribute name: where values disagree (e.g. an int
+    region id on one node and none on another), store that attribute as strings everywhere."""
+    types: dict[str, set[type]] = {}
+    for _, attrs in g.nodes(data=True):
+        for key, value in attrs.items():
+            types.setdefault(key, set()).add(type(value))
+    mixed = {key for key, ts in types.items() if len(ts) > 1}
+    for _, attrs in g.nodes(data=True):
+        for key in mixed & attrs.keys():
+            value = attrs[key]
+            attrs[key] = value if isinstance(value, str) else json.dumps(value)
+
+
+def write_graphml(graph: SceneGraph, path: Path) -> None:
+    import networkx as nx
+
+    with atomic_path(path) as tmp:
+        nx.write_graphml(to_networkx(graph), tmp)
+
+
+# -- Spark-DSG --------------------------------------------------------------------------------
+
+def to_spark_dsg(graph: SceneGraph) -> Any:
+    """A ``spark_dsg.DynamicSceneGraph``: objects (Khronos attributes), traversability places,
+    rooms (regions), agent poses; descriptions and times in node metadata where the
+    attribute types have no field for them."""
+    import datetime
+
+    import spark_dsg as dsg
+
+    origin = int(graph.time_origin_ns)
+
+    def ns(t_s: float) -> int:
+        return origin + int(round(t_s * 1e9))
+
+    g = dsg.DynamicSceneGraph()
+    g.add_layer(3, 2, "TRAVERSABILITY")
+    for o in graph.objects:
+        attrs = dsg.KhronosObjectAttributes()
+        attrs.position = np.asarray(o.position_xyz, dtype=np.float64)
+        attrs.name = o.description[:120]
+        attrs.bounding_box = dsg.BoundingBox(np.asarray(o.bbox_min_xyz, float), np.asarray(o.bbox_max_xyz, float))
+        if o.feature is not None:
+            attrs.semantic_feature = np.asarray(o.feature, dtype=np.float64).reshape(-1, 1)
+        attrs.metadata.set({
+            "description": o.description,
+            "history": [{"description": h.description, "start_s": h.start_s, "end_s": h.end_s} for h in o.history],
+            "first_seen_s": o.first_seen_s, "last_seen_s": o.last_seen_s,
+            "first_observed_ns": ns(o.first_seen_s), "last_observed_ns": ns(o.last_seen_s),
+            "observation_timeline": [[s, e] for s, e in o.observation_timeline],
+            "dynamic": o.dynamic,
+            "trajectory": [list(map(float, row)) for row in o.trajectory],
+        })
+        g.add_node("OBJECTS", dsg.NodeSymbol("O", o.id), attrs)
+    for p in graph.places:
+        attrs = dsg.TraversabilityNodeAttributes()
+        attrs.position = np.asarray(p.position_xyz, dtype=np.float64)
+        attrs.first_observed_ns = ns(p.first_seen_s)
+        attrs.last_observed_ns = ns(p.last_seen_s)
+        attrs.metadata.set({"description": p.description, "size_xy_m": list(p.size_xy_m)})
+        g.add_node("TRAVERSABILITY", dsg.NodeSymbol("t", p.id), attrs)
+    for a, b in graph.place_edges:
+        g.insert_edge(dsg.NodeSymbol("t", a), dsg.NodeSymbol("t", b))
+    for r in graph.regions:
+        attrs = dsg.RoomNodeAttributes()
+        pos = r.position_xyz
+        if pos is None:
+            pts = [p.position_xyz for p in graph.places if p.id in set(r.place_ids)]
+            pos = np.mean(pts, axis=0) if pts else np.zeros(3)
+        attrs.position = np.asarray(pos, dtype=np.float64)
+        attrs.name = r.name
+        attrs.metadata.set({"description": r.description,
+                            "visits": [{"enter_s": v.enter_s, "exit_s": v.exit_s} for v in r.visits]})
+        g.add_node("ROOMS", dsg.NodeSymbol("R", r.id), attrs)
+        for pid in r.place_ids:
+            g.insert_edge(dsg.NodeSymbol("R", r.id), dsg.NodeSymbol("t", pid))
+        for oid in r.object_ids:
+            g.insert_edge(dsg.NodeSymbol("R", r.id), dsg.NodeSymbol("O", oid))
+    for k, a in enumerate(graph.agent):
+        attrs = dsg.AgentNodeAttributes()
+        attrs.position = np.asarray(a.position_xyz, dtype=np.float64)
+        attrs.timestamp = datetime.timedelta(microseconds=int(round(a.t_s * 1e6)))
+        half = a.yaw / 2  # rotation about up (z for z-up worlds; recorded as metadata otherwise)
+        attrs.world_R_body = dsg.Quaternion(float(np.cos(half)), 0.0, 0.0, float(np.sin(half)))
+        attrs.metadata.set({"t_s": a.t_s, "yaw_rad": a.yaw})
+        g.add_node(2, dsg.NodeSymbol("a", k), attrs, 1)
+        if k > 0:
+            g.insert_edge(dsg.NodeSymbol("a", k - 1), dsg.NodeSymbol("a", k))
+    return g
+
+
+def write_spark_dsg(graph: SceneGraph, path: Path) -> None:
+    g = to_spark_dsg(graph)
+    with atomic_path(path) as tmp:
+        g.save(str(tmp.with_suffix(".json")))
+        tmp.with_suffix(".json").replace(tmp)
+
+
+# -- picture ----------------------------------------------------------------------------------
+
+def horizontal_basis(up_world: np.ndarray) -> np.ndarray:
+    """(2, 3) orthonormal axes spanning the plane perpendicular to ``up_world``."""
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    ref = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = ref - (ref @ up) * up
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    return np.stack([e1, e2])
+
+
+def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None = None, dpi: int = 130) -> None:
+    """Top-down picture: background footprint, places graph, regions, objects, trajectory."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    basis = horizontal_basis(graph.up_world)
+
+    def flat(xyz: Any) -> np.ndarray:
+        return np.asarray(xyz, dtype=np.float64).reshape(-1, 3) @ basis.T
+
+    fig, ax = plt.subplots(figsize=(10, 10))
+    if background_xyz is not None and len(background_xyz):
+        bg = flat(background_xyz)
+        ax.hist2d(bg[:, 0], bg[:, 1], bins=200, cmap="Greys", cmin=1, alpha=0.6)
+    cmap = plt.get_cmap("tab20")
+    region_color = {r.id: cmap(k % 20) for k, r in enumerate(graph.regions)}
+    place_xy = {p.id: flat(p.position_xyz)[0] for p in graph.places}
+    for a, b in graph.place_edges:
+        if a in place_xy and b in place_xy:
+            ax.plot(*np.stack([place_xy[a], place_xy[b]]).T, color="0.6", lw=0.8, zorder=1)
+    for p in graph.places:
+        ax.scatter(*place_xy[p.id], s=18, color=region_color.get(p.region_id, "0.4"), zorder=2)
+    for r in graph.regions:
+        pts = np.array([place_xy[pid] for pid in r.place_ids if pid in place_xy])
+        if len(pts):
+            c = pts.mean(axis=0)
+            ax.text(c[0], c[1], r.name or f"region {r.id}", fontsize=11, weight="bold", ha="center",
+                    color=region_color[r.id], bbox={"facecolor": "white", "alpha": 0.7, "lw": 0}, zorder=5)
+    if graph.agent:
+        traj = flat([a.position_xyz for a in graph.agent])
+        ax.plot(traj[:, 0], traj[:, 1], color="tab:red", lw=1.2, alpha=0.8, label="trajectory", zorder=3)
+        ax.scatter(*traj[0], marker="o", color="tab:red", s=40, zorder=4)
+    for o in graph.objects:
+        xy = flat(o.position_xyz)[0]
+        ax.scatter(*xy, marker="s" if not o.dynamic else "^", s=22, color="black", zorder=4)
+        label = " ".join(o.description.split()[:4])
+        ax.annotate(f"{o.id}: {label}", xy, fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("m")
+    ax.set_ylabel("m")
+    ax.set_title(f"daaam scene graph: {len(graph.objects)} objects, {len(graph.places)} places, "
+                 f"{len(graph.regions)} regions")
+    ax.legend(loc="lower right")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+
+
+WRITERS: dict[str, Callable[..., None]] = {"json": write_json, "graphml": write_graphml,
+                                           "spark-dsg": write_spark_dsg, "png": write_png}

@@ -21,3 +21,30 @@ INGEST_SUMMARY = "ingest/summary.json"
 
 def stage_dir(run: Path, stage: str) -> Path:
     return Path(run) / stage
+
+# map
+MAP_OBSERVATIONS = "map/observations.parquet"
+MAP_FRAGMENTS = "map/fragments.parquet"
+MAP_PLACES = "map/places.parquet"
+MAP_PLACE_EDGES = "map/place_edges.parquet"
+MAP_BACKGROUND_MESH = "map/background_mesh.ply"
+MAP_TRAJECTORY = "map/trajectory.parquet"
+MAP_SUMMARY = "map/summary.json"
+MAP_DEBUG_DIR = "map/debug"
+
+# describe
+DESCRIBE_SELECTIONS = "describe/selections.parquet"
+DESCRIBE_DESCRIPTIONS = "describe/descriptions.parquet"
+DESCRIBE_PLACES = "describe/place_descriptions.parquet"
+DESCRIBE_SUMMARY = "describe/summary.json"
+
+# optimize
+OPTIMIZE_OBJECTS = "optimize/objects.json"
+OPTIMIZE_SUMMARY = "optimize/summary.json"
+
+# cluster: the complete scene graph (with features) that the query tools read
+SCENE_GRAPH = "cluster/scene_graph.json"
+CLUSTER_SUMMARY = "cluster/summary.json"
+
+# export
+EXPORT_DIR = "export"

@@ -28,7 +28,8 @@ def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
         table.add_row("image size", f"{size[0]}×{size[1]}")
     table.add_row("dropped", f"{s.get('dropped_no_pair')} unpaired, {s.get('dropped_no_pose')} without pose, "
                   f"{s.get('dropped_other')} other (of {s.get('candidates')} candidates)")
-    table.add_row("world up", str(s.get("up_world") or "unknown"))
+    up = s.get("up_world")
+    table.add_row("world up", "[" + ", ".join(f"{v:.3f}" for v in up) + "]" if up else "unknown (estimated by map)")
     if s.get("world_frame") or s.get("camera_frame"):
         table.add_row("frames (tf)", f"{s.get('world_frame')} → {s.get('camera_frame')}")
     for note in s.get("notes") or []:

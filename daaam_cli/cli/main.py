@@ -193,9 +193,78 @@ def query(
 
 @eval_app.command("navqa")
 @command
-def eval_navqa(*, opts: GlobalOptions) -> None:
-    """Score predictions on NaVQA / OC-NaVQA questions."""
-    _not_built("eval navqa")
+def eval_navqa(
+    questions: Annotated[list[Path], typer.Option(
+        "--questions", metavar="FILE_OR_DIR", help="Question JSON ({version, data}) or a folder of them (repeatable).")],
+    predictions: Annotated[list[Path], typer.Option(
+        "--predictions", metavar="FILE", help="Answers {question_id: answer}; repeat once per seed (pooled over all samples).")],
+    protocol: Annotated[str, typer.Option("--protocol", metavar="remembr|daaam", help="Scoring as 'remembr' (minutes) or 'daaam' (seconds).")],
+    annotations: Annotated[Optional[Path], typer.Option(
+        "--annotations", metavar="CSV", help="NaVQA data.csv / OC-NaVQA CSV: corrected questions and GT positions.")] = None,
+    answer_type_given: Annotated[Optional[bool], typer.Option(
+        "--answer-type-given/--no-answer-type-given",
+        help="The agent was told the annotated answer type (default: daaam yes, remembr no).")] = None,
+    temporal_filtering: Annotated[Optional[bool], typer.Option(
+        "--temporal-filtering/--no-temporal-filtering",
+        help="The answers were made with memory filtered to the question time (recorded; default yes).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics JSON to stdout.")] = False,
+    out_file: Annotated[Optional[Path], typer.Option("--out", metavar="FILE", help="Also write the metrics JSON here.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Score predictions on NaVQA / OC-NaVQA questions (see docs/eval_navqa.md)."""
+    from daaam_cli.errors import InputError
+    from daaam_cli.evaluate.navqa import PROTOCOLS, ScoringSettings, evaluate_navqa
+
+    if protocol not in PROTOCOLS:
+        raise InputError(f"--protocol '{protocol}' is unknown; expected one of {', '.join(PROTOCOLS)}")
+    settings = ScoringSettings.for_protocol(protocol, answer_type_given, temporal_filtering)
+    doc = evaluate_navqa(list(questions), list(predictions), settings, annotations_path=annotations,
+                         producer=f"daaam {__version__}")
+    if out_file is not None:
+        from daaam_cli.artifacts.atomic import write_json_atomic
+
+        write_json_atomic(out_file, doc)
+    if as_json:
+        import json
+
+        typer.echo(json.dumps(doc, indent=2))
+    else:
+        _print_navqa_metrics(doc)
+    if out_file is not None:
+        from daaam_cli.cli.console import console
+
+        console.print(f"metrics written to {out_file}")
+
+
+def _print_navqa_metrics(doc: dict) -> None:
+    from rich.table import Table
+
+    from daaam_cli.cli.console import out
+
+    def cell(row: dict, metric: str, digits: int = 3) -> str:
+        value = row.get(metric)
+        return "-" if value is None else f"{value:.{digits}f} (n={row['num_' + metric]})"
+
+    flags = [f"protocol {doc['protocol']}",
+             "answer type given" if doc["answer_type_given"] else "answer type not given",
+             f"temporal filtering {'on' if doc['temporal_filtering'] else 'off'}",
+             f"{doc['num_seeds']} seed{'s' if doc['num_seeds'] != 1 else ''}", "text answers not judged"]
+    table = Table(title="NaVQA · " + " · ".join(flags))
+    for name in ("bucket", "samples", "question acc", "binary acc", "spatial (m)", "temporal (min)", "missing"):
+        table.add_column(name, justify="left" if name == "bucket" else "right")
+    for bucket, row in doc["metrics"].items():
+        missing = row["num_missing"] + row["num_wrong_type"]
+        table.add_row(bucket, str(row["num_questions"]), cell(row, "question_accuracy"), cell(row, "binary_accuracy"),
+                      cell(row, "spatial_error", 2), cell(row, "temporal_error", 2), str(missing))
+    out.print(table)
+    total = doc["metrics"]["ALL"]
+    notes = [f"{total[k]} {label}" for k, label in (
+        ("num_text_unjudged", "text samples unscored"), ("num_no_ground_truth", "samples without ground truth"),
+        ("num_invalid", "invalid answers (remembr: binary not yes/no; daaam: position shape → inf)"),
+        ("num_failed", "failed agent calls")) if total[k]]
+    if notes:
+        out.print("; ".join(notes))
 
 
 @eval_app.command("memory")

@@ -6,7 +6,10 @@ from dataclasses import dataclass, field
 
 from daaam_cli.configuration import doc
 from daaam_cli.ingest.config import IngestConfig
+from daaam_cli.mapping.stage_config import MapConfig
+from daaam_cli.query.config import QueryConfig
 from daaam_cli.runtime_config import RuntimeConfig
+from daaam_cli.sim.config import SimConfig
 
 
 @dataclass
@@ -15,3 +18,9 @@ class DaaamConfig:
 
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig, metadata=doc("Threads, seeds."))
     ingest: IngestConfig = field(default_factory=IngestConfig, metadata=doc("Reading recordings."))
+    map: MapConfig = field(default_factory=MapConfig, metadata=doc(
+        "Fragments, tracking, 3D lifting, background volume, places (`daaam map`)."))
+    query: QueryConfig = field(default_factory=QueryConfig, metadata=doc(
+        "The tool-calling query agent and its LLM endpoint."))
+    sim: SimConfig = field(default_factory=SimConfig, metadata=doc(
+        "Synthetic recordings with ground truth and questions (`daaam sim`)."))

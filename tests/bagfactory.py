@@ -116,6 +116,8 @@ class BagSpec:
     row_padding: int = 0  # extra bytes at the end of each raw image row (step > width * bpp)
     stamps_ns: list[int] | None = None  # override the colour header stamps
     tf_static_stamp_zero: bool = True
+    pose_until: int | None = None  # write pose samples only for frames before this index
+    second_rgb_topic: str | None = None  # also publish the colour images here (ambiguous auto-detection)
 
 
 @dataclass
@@ -294,23 +296,25 @@ def write_bag(path: Path, frames: SceneFrames, spec: BagSpec | None = None) -> W
     topics: dict[str, str] = {}
     with _BagWriter(target, "mcap" if spec.storage == "mcap_file" else spec.storage) as bw:
         m = bw.msgs
-        t0 = int(stamps.min())
+        t0 = int(stamps[0])
         static_stamp = 0 if spec.tf_static_stamp_zero else t0
         if spec.pose != "none":
             static = [m.transform_stamped(static_stamp, WORLD, ODOM, T_map_odom)]
             if spec.pose in ("tf", "odom"):
                 static.append(m.transform_stamped(static_stamp, BASE, CAMERA, T_BASE_CAM))
-            bw.write("/tf_static", "tf2_msgs/msg/TFMessage", t0,
+            bw.write("/tf_static", "tf2_msgs/msg/TFMessage", spec.start_ns,
                      m.make("tf2_msgs/msg/TFMessage", transforms=static))
         for i in range(n):
             stamp = int(stamps[i])
-            recv = stamp + 1_000_000  # receive time lags the header stamp
+            # The recorder's clock: in order and 1 ms late, whatever the header stamps say.
+            recv = spec.start_ns + period * i + 1_000_000
             T_odom_base = frames.T_scene_cam[i] @ np.linalg.inv(T_BASE_CAM)
-            if spec.pose == "tf":
+            pose = spec.pose if spec.pose_until is None or i < spec.pose_until else "none"
+            if pose == "tf":
                 bw.write("/tf", "tf2_msgs/msg/TFMessage", recv,
                          m.make("tf2_msgs/msg/TFMessage",
                                 transforms=[m.transform_stamped(stamp, ODOM, BASE, T_odom_base)]))
-            elif spec.pose == "odom":
+            elif pose == "odom":
                 cov = m.make("geometry_msgs/msg/PoseWithCovariance", pose=m.pose(T_odom_base), covariance=np.zeros(36))
                 zero = m._vec("geometry_msgs/msg/Vector3", np.zeros(3))
                 twist = m.make("geometry_msgs/msg/TwistWithCovariance",
@@ -319,7 +323,7 @@ def write_bag(path: Path, frames: SceneFrames, spec: BagSpec | None = None) -> W
                 bw.write("/odom", "nav_msgs/msg/Odometry", recv,
                          m.make("nav_msgs/msg/Odometry", header=m.header(stamp, ODOM), child_frame_id=BASE,
                                 pose=cov, twist=twist))
-            elif spec.pose == "pose_stamped":
+            elif pose == "pose_stamped":
                 bw.write("/camera_pose", "geometry_msgs/msg/PoseStamped", recv,
                          m.make("geometry_msgs/msg/PoseStamped", header=m.header(stamp, ODOM),
                                 pose=m.pose(frames.T_scene_cam[i])))
@@ -329,10 +333,12 @@ def write_bag(path: Path, frames: SceneFrames, spec: BagSpec | None = None) -> W
             topic, msgtype, msg = _rgb_message(m, spec, stamp, frames, i)
             topics["rgb"] = topic
             bw.write(topic, msgtype, recv + 1000, msg)
+            if spec.second_rgb_topic:
+                bw.write(spec.second_rgb_topic, msgtype, recv + 1500, msg)
             dstamp = stamp + spec.depth_offset_ns
             topic, msgtype, msg = _depth_message(m, spec, dstamp, frames.depth_mm[i])
             topics["depth"] = topic
-            bw.write(topic, msgtype, dstamp + 1_000_000 + 2000, msg)
+            bw.write(topic, msgtype, recv + max(0, spec.depth_offset_ns) + 2000, msg)
             if spec.instance:
                 ids = (frames.depth_mm[i] // 500).astype(np.uint16)  # a deterministic label image
                 bw.write(INSTANCE_TOPIC, "sensor_msgs/msg/Image", recv + 3000,
@@ -348,3 +354,43 @@ def write_bag(path: Path, frames: SceneFrames, spec: BagSpec | None = None) -> W
 def bag_name(storage: str, stem: str = "rec") -> str:
     """File or folder name for a recording of the given storage kind."""
     return {"ros1": f"{stem}.bag", "mcap_file": f"{stem}.mcap"}.get(storage, stem)
+
+
+def write_trajectory_bag(path: Path, storage: str, stamps_ns: np.ndarray, T_parent_child: np.ndarray,
+                         kind: str = "tf", parent: str = "world", child: str = "kinect") -> Path:
+    """A pose-only recording: ``T_parent_child`` (N, 4, 4) as /tf, Odometry (/odom) or PoseStamped (/pose)."""
+    path = Path(path)
+    target = path.with_name(path.name + ".tmpbag") if storage == "mcap_file" else path
+    with _BagWriter(target, "mcap" if storage == "mcap_file" else storage) as bw:
+        m = bw.msgs
+        for stamp, T in zip(np.asarray(stamps_ns, np.int64), T_parent_child, strict=True):
+            stamp = int(stamp)
+            if kind == "tf":
+                bw.write("/tf", "tf2_msgs/msg/TFMessage", stamp,
+                         m.make("tf2_msgs/msg/TFMessage", transforms=[m.transform_stamped(stamp, parent, child, T)]))
+            elif kind == "odom":
+                cov = m.make("geometry_msgs/msg/PoseWithCovariance", pose=m.pose(T), covariance=np.zeros(36))
+                zero = m._vec("geometry_msgs/msg/Vector3", np.zeros(3))
+                twist = m.make("geometry_msgs/msg/TwistWithCovariance",
+                               twist=m.make("geometry_msgs/msg/Twist", linear=zero, angular=zero),
+                               covariance=np.zeros(36))
+                bw.write("/odom", "nav_msgs/msg/Odometry", stamp,
+                         m.make("nav_msgs/msg/Odometry", header=m.header(stamp, parent), child_frame_id=child,
+                                pose=cov, twist=twist))
+            else:
+                bw.write("/pose", "geometry_msgs/msg/PoseStamped", stamp,
+                         m.make("geometry_msgs/msg/PoseStamped", header=m.header(stamp, parent), pose=m.pose(T)))
+    if storage == "mcap_file":
+        shutil.move(next(target.glob("*.mcap")), path)
+        shutil.rmtree(target)
+    return path
+
+
+def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A TUM trajectory file (``t tx ty tz qx qy qz qw``) as (stamps_ns (N,), T (N, 4, 4))."""
+    from daaam_cli.core.geometry import T_from_pose
+
+    data = np.loadtxt(path, comments="#")
+    stamps = np.round(data[:, 0] * 1e9).astype(np.int64)
+    T = np.stack([T_from_pose(row[1:4], np.array([row[7], row[4], row[5], row[6]])) for row in data])
+    return stamps, T

@@ -66,13 +66,35 @@ def _with_header(schema: Any, header: TableHeader) -> Any:
     return schema.with_metadata(meta)
 
 
-def write_table(path: Path, table: Any, header: TableHeader, compression: str = "zstd") -> None:
+# Binary blobs (encoded or raw images) are written without dictionary encoding or min/max
+# statistics, which cost more than the compression and serve no reader, and with LZ4: raw
+# 16-bit depth compresses 1.6× faster than with zstd and decompresses 2.3× faster, for 1.6×
+# the size; JPEG/PNG bytes do not compress either way.
+BLOB_COMPRESSION = "lz4"
+
+
+def _writer_options(schema: Any, compression: str, blob_compression: str) -> dict[str, Any]:
+    import pyarrow as pa
+
+    def is_blob(f: Any) -> bool:
+        return bool(pa.types.is_binary(f.type) or pa.types.is_large_binary(f.type))
+
+    plain = [f.name for f in schema if not is_blob(f)]
+    return {
+        "compression": {f.name: (blob_compression if is_blob(f) else compression) for f in schema},
+        "use_dictionary": plain,
+        "write_statistics": plain,
+    }
+
+
+def write_table(path: Path, table: Any, header: TableHeader, compression: str = "zstd",
+                blob_compression: str = BLOB_COMPRESSION) -> None:
     """Write a pyarrow table atomically with ``header`` in its file metadata."""
     import pyarrow.parquet as pq
 
     table = table.replace_schema_metadata(_with_header(table.schema, header).metadata)
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression=compression)
+        pq.write_table(table, tmp, **_writer_options(table.schema, compression, blob_compression))
 
 
 class TableWriter:
@@ -82,10 +104,12 @@ class TableWriter:
     exits without an exception.
     """
 
-    def __init__(self, path: Path, schema: Any, header: TableHeader, compression: str = "zstd"):
+    def __init__(self, path: Path, schema: Any, header: TableHeader, compression: str = "zstd",
+                 blob_compression: str = BLOB_COMPRESSION):
         self.path = Path(path)
         self.schema = _with_header(schema, header)
         self.compression = compression
+        self.blob_compression = blob_compression
         self._ctx: Any = None
         self._writer: Any = None
         self.rows = 0
@@ -95,7 +119,8 @@ class TableWriter:
 
         self._ctx = atomic_path(self.path)
         tmp = self._ctx.__enter__()
-        self._writer = pq.ParquetWriter(tmp, self.schema, compression=self.compression)
+        self._writer = pq.ParquetWriter(tmp, self.schema,
+                                        **_writer_options(self.schema, self.compression, self.blob_compression))
         return self
 
     def write(self, columns: dict[str, Any]) -> None:

@@ -92,9 +92,24 @@ def ingest(
 
 @app.command("map", rich_help_panel=PIPELINE)
 @command
-def map_(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
+def map_(
+    run: Annotated[Path, typer.Argument(help="Run directory (after ingest).")],
+    debug_images: Annotated[Optional[int], typer.Option(
+        "--debug-images", help="Write N overlay pictures of fragments and track ids to RUN/map/debug/.")] = None,
+    segmenter: Annotated[Optional[str], typer.Option(
+        "--segmenter", help="geometric (default), oracle (simulator ground truth) or fastsam.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
     """Segment, track and lift fragments to 3D; background volume; traversability places."""
-    _not_built("map")
+    from daaam_cli.cli.summaries import print_map_summary
+    from daaam_cli.mapping.stage import run_map
+
+    cfg = opts.load_config_for(run)
+    if segmenter is not None:
+        cfg.map.segmenter.name = segmenter
+    outcome = run_map(Path(run), cfg, force=opts.force, debug_images=debug_images)
+    print_map_summary(outcome, Path(run))
 
 
 @app.command(rich_help_panel=PIPELINE)
@@ -157,38 +172,216 @@ def realtime(
 @app.command(rich_help_panel="Data")
 @command
 def sim(
-    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (recording.mcap, ground_truth.json, questions.json).")],
+    seed: Annotated[Optional[int], typer.Option("--seed", help="Seed of everything random (sim.seed).")] = None,
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Recording length, seconds.")] = None,
+    rate: Annotated[Optional[float], typer.Option("--rate", help="Frame rate, Hz.")] = None,
+    width: Annotated[Optional[int], typer.Option("--width", help="Image width, pixels.")] = None,
+    height: Annotated[Optional[int], typer.Option("--height", help="Image height, pixels.")] = None,
+    preset: Annotated[Optional[str], typer.Option("--preset", help="configs/sim_NAME.yaml: small, apartment, long, replica.")] = None,
+    mesh: Annotated[Optional[Path], typer.Option("--mesh", help="Render this mesh (vertex colours) instead of a procedural scene.")] = None,
+    trajectory: Annotated[Optional[Path], typer.Option("--trajectory", help="With --mesh: camera-to-world poses, 16 numbers a line (Replica traj.txt).")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="With --mesh: stop after N poses.")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Render a synthetic RGB-D recording with full ground truth and questions."""
-    _not_built("sim")
+    """Render a synthetic RGB-D recording (ROS 2 MCAP) with full ground truth and questions."""
+    from daaam_cli.cli.console import console, track
+    from daaam_cli.configuration import load_config
+    from daaam_cli.sim.stage import load_preset, run_sim, summary_lines
+
+    flags = {"seed": seed, "duration_s": duration, "rate_hz": rate, "width": width, "height": height,
+             "mesh_path": mesh, "trajectory_path": trajectory, "max_frames": max_frames}
+    overrides = [f"sim.{k}={v}" for k, v in flags.items() if v is not None] + opts.set
+    base = load_preset(preset) if preset else None
+    cfg = load_config(opts.config, overrides, base=base)
+    outcome = run_sim(Path(out), cfg, force=opts.force, progress=track)
+    for line in summary_lines(outcome):
+        console.print(line, soft_wrap=True)
 
 
 # -- querying ---------------------------------------------------------------------------------
 
+RunArg = Annotated[Path, typer.Argument(help="Run directory, or a scene_graph.json file.")]
+AtOpt = Annotated[Optional[float], typer.Option(
+    "--at", metavar="SECONDS", help="See only what had been observed by then (seconds from start).")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the results as JSON on stdout.")]
+
+
+def _memory(run: Path, opts: GlobalOptions) -> tuple:
+    """(graph, config) of RUN or of a scene_graph.json file."""
+    from daaam_cli.artifacts.scene_graph_io import load_scene_graph
+    from daaam_cli.cli.query_views import run_dir_of
+
+    return load_scene_graph(Path(run)), opts.load_config_for(run_dir_of(Path(run)))
+
+
+def _check_at(at: Optional[float]) -> None:
+    from daaam_cli.errors import InputError
+
+    if at is not None and not at >= 0:
+        raise InputError(f"--at must be seconds from the start of the recording (>= 0), found {at}")
+
+
 @app.command(rich_help_panel=QUERY)
 @command
 def search(
-    run: Annotated[Path, typer.Argument(help="Run directory.")],
-    text: Annotated[str, typer.Argument(help="What to look for.")],
+    run: RunArg,
+    text: Annotated[str, typer.Argument(help="What to look for, e.g. 'a red mug'.")],
+    top_k: Annotated[int, typer.Option("--top-k", min=1, help="Number of results.")] = 10,
+    at: AtOpt = None,
+    as_json: JsonOpt = False,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Semantic search over object descriptions (agent tool)."""
-    _not_built("search")
+    """Semantic search over object descriptions (agent tool semantic_search)."""
+    from daaam_cli.query import tools
+    from daaam_cli.query.embedding import query_embedder
+
+    _check_at(at)
+    graph, cfg = _memory(run, opts)
+    results = tools.semantic_search(graph, text, query_embedder(graph, cfg), top_k=top_k, at_s=at)
+    _show_objects(results, f"search '{text}'", at, as_json)
+
+
+def _show_objects(results: list, what: str, at: Optional[float], as_json: bool) -> None:
+    from daaam_cli.cli.query_views import print_json, print_objects
+
+    if as_json:
+        print_json(results)
+    else:
+        print_objects(results, what, at)
+
+
+@app.command("fragments-in-radius", rich_help_panel=QUERY)
+@command
+def fragments_in_radius(
+    run: RunArg,
+    position: Annotated[tuple[float, float, float], typer.Option(
+        "--position", metavar="X Y Z", help="Centre, metres in the world frame.")],
+    radius: Annotated[float, typer.Option("--radius", help="Radius, metres.")] = 2.0,
+    at: AtOpt = None,
+    as_json: JsonOpt = False,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Objects within a radius of a position, nearest first (agent tool)."""
+    from daaam_cli.query import tools
+
+    _check_at(at)
+    graph, _ = _memory(run, opts)
+    results = tools.fragments_in_radius(graph, list(position), radius_m=radius, at_s=at)
+    _show_objects(results, f"within {radius:g} m of [{', '.join(f'{x:g}' for x in position)}]", at, as_json)
+
+
+@app.command(rich_help_panel=QUERY)
+@command
+def regions(run: RunArg, at: AtOpt = None, as_json: JsonOpt = False, *, opts: GlobalOptions) -> None:
+    """Region summaries with entry/exit times and positions (agent tool region_information)."""
+    from daaam_cli.cli.query_views import print_json, print_regions
+    from daaam_cli.query import tools
+
+    _check_at(at)
+    graph, _ = _memory(run, opts)
+    results = tools.region_information(graph, at_s=at)
+    print_json(results) if as_json else print_regions(results, at)
+
+
+@app.command("objects-in-region", rich_help_panel=QUERY)
+@command
+def objects_in_region(
+    run: RunArg,
+    region_id: Annotated[int, typer.Argument(help="Region id (see `daaam regions`).")],
+    text: Annotated[str, typer.Argument(help="What to look for.")],
+    top_k: Annotated[int, typer.Option("--top-k", min=1, help="Number of results.")] = 10,
+    at: AtOpt = None,
+    as_json: JsonOpt = False,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Semantic search restricted to one region (agent tool)."""
+    from daaam_cli.query import tools
+    from daaam_cli.query.embedding import query_embedder
+
+    _check_at(at)
+    graph, cfg = _memory(run, opts)
+    results = tools.objects_in_region(graph, region_id, text, query_embedder(graph, cfg), top_k=top_k, at_s=at)
+    _show_objects(results, f"region {region_id}: '{text}'", at, as_json)
+
+
+@app.command(rich_help_panel=QUERY)
+@command
+def trajectory(
+    run: RunArg,
+    start: Annotated[float, typer.Option("--start", metavar="SECONDS", help="Start, seconds from start.")],
+    end: Annotated[float, typer.Option("--end", metavar="SECONDS", help="End, seconds from start.")],
+    num: Annotated[int, typer.Option("--num", min=1, help="Number of equally spaced poses.")] = 10,
+    at: AtOpt = None,
+    as_json: JsonOpt = False,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """The robot's poses (position + heading) between two times (agent tool agent_trajectory)."""
+    from daaam_cli.cli.query_views import print_json, print_trajectory
+    from daaam_cli.query import tools
+
+    _check_at(at)
+    graph, _ = _memory(run, opts)
+    results = tools.agent_trajectory(graph, start, end, num_poses=num, at_s=at)
+    print_json(results) if as_json else print_trajectory(results, at)
 
 
 @app.command(rich_help_panel=QUERY)
 @command
 def query(
-    run: Annotated[Path, typer.Argument(help="Run directory.")],
+    run: RunArg,
     question: Annotated[str, typer.Argument(help="Question for the agent.")],
+    at: Annotated[Optional[float], typer.Option(
+        "--at", metavar="SECONDS", help="The question's current time (seconds from start); the memory is cut "
+                                        "to it. Default: a 'current time is … seconds from start' prefix, else "
+                                        "the end of the recording.")] = None,
+    answer_type: Annotated[Optional[str], typer.Option(
+        "--type", metavar="binary|position|time|duration|text", help="Tell the agent the answer type.")] = None,
+    out_file: Annotated[Optional[Path], typer.Option(
+        "--out", metavar="FILE", help="Where to save answer, tool trace and token usage "
+                                      "(default RUN/query/<timestamp>.json).")] = None,
+    as_json: JsonOpt = False,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Answer a question with a tool-calling LLM agent over the scene graph."""
-    _not_built("query")
+    """Answer a question with a tool-calling LLM agent over the scene graph (config section 'query')."""
+    import datetime as dt
+
+    from daaam_cli.artifacts.atomic import write_json_atomic
+    from daaam_cli.artifacts.scene_graph_io import scene_graph_path
+    from daaam_cli.cli.query_views import print_json, print_query_result, run_dir_of
+    from daaam_cli.errors import EndpointError, InputError
+    from daaam_cli.query.agent import ANSWER_TYPES, ChatClient, resolve_endpoint, run_agent
+    from daaam_cli.query.embedding import query_embedder
+
+    _check_at(at)
+    if answer_type is not None and answer_type not in ANSWER_TYPES:
+        raise InputError(f"--type '{answer_type}' is unknown; expected one of {', '.join(ANSWER_TYPES)}")
+    if not question.strip():
+        raise InputError("the question is empty")
+    graph, cfg = _memory(run, opts)
+    client = ChatClient(resolve_endpoint(cfg.query))  # fails fast when no endpoint is configured
+    result = run_agent(graph, question, query_embedder(graph, cfg), cfg.query, at_s=at, expected_type=answer_type,
+                       client=client)
+    doc = {**result.to_dict(), "producer": f"daaam {__version__}", "scene_graph": str(scene_graph_path(Path(run))),
+           "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds")}
+    if out_file is None:
+        base = run_dir_of(Path(run)) or scene_graph_path(Path(run)).parent
+        stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f")
+        out_file = base / "query" / f"{stamp}.json"
+    write_json_atomic(out_file, doc)
+    if as_json:
+        print_json(doc)
+    else:
+        print_query_result(doc, out_file)
+    if result.answer is None:
+        raise EndpointError(f"the model gave no final answer within query.max_steps={cfg.query.max_steps} turns "
+                            f"(trace saved to {out_file})")
 
 
 @eval_app.command("navqa")
@@ -269,16 +462,97 @@ def _print_navqa_metrics(doc: dict) -> None:
 
 @eval_app.command("memory")
 @command
-def eval_memory(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
+def eval_memory(
+    run: Annotated[Path, typer.Argument(help="Run directory, or a scene_graph.json file.")],
+    ground_truth: Annotated[Path, typer.Option("--ground-truth", metavar="FILE",
+                                               help="Simulator ground_truth.json (`daaam sim`).")],
+    match_radius: Annotated[float, typer.Option("--match-radius", metavar="M",
+                                                help="Largest object-to-ground-truth distance of a match.")] = 0.5,
+    min_visible: Annotated[float, typer.Option("--min-visible", metavar="S",
+                                               help="Ground-truth objects visible for less are not counted.")] = 1.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics JSON to stdout.")] = False,
+    out_file: Annotated[Optional[Path], typer.Option(
+        "--out", metavar="FILE", help="Where to write the metrics JSON (default RUN/eval/memory.json).")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
     """Memory metrics against simulator ground truth (no LLM needed)."""
-    _not_built("eval memory")
+    import json
+
+    from daaam_cli.artifacts.atomic import write_json_atomic
+    from daaam_cli.artifacts.scene_graph_io import load_scene_graph, scene_graph_path
+    from daaam_cli.cli.console import console
+    from daaam_cli.cli.query_views import print_memory_metrics, run_dir_of
+    from daaam_cli.evaluate.memory import evaluate_memory, load_ground_truth
+    from daaam_cli.query.embedding import query_embedder
+
+    graph = load_scene_graph(Path(run))
+    cfg = opts.load_config_for(run_dir_of(Path(run)))
+    gt = load_ground_truth(ground_truth)
+    has_features = any(o.feature is not None for o in graph.objects)
+    doc = evaluate_memory(graph, gt, query_embedder(graph, cfg) if has_features else None,
+                          match_radius_m=match_radius, min_visible_s=min_visible)
+    doc = {**doc, "producer": f"daaam {__version__}",
+           "inputs": {"scene_graph": str(scene_graph_path(Path(run))), "ground_truth": str(ground_truth)}}
+    if out_file is None:
+        out_file = (run_dir_of(Path(run)) or scene_graph_path(Path(run)).parent) / "eval" / "memory.json"
+    write_json_atomic(out_file, doc)
+    if as_json:
+        typer.echo(json.dumps(doc, indent=2))
+    else:
+        print_memory_metrics(doc)
+    if not has_features:
+        console.print("the scene graph has no object features: retrieval was not measured")
+    console.print(f"metrics written to {out_file}")
 
 
 @eval_app.command("run")
 @command
-def eval_run(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
-    """Run the agent over a question set and score it."""
-    _not_built("eval run")
+def eval_run(
+    run: Annotated[Path, typer.Argument(help="Run directory, or a scene_graph.json file.")],
+    questions: Annotated[Path, typer.Option("--questions", metavar="FILE_OR_DIR",
+                                            help="Questions in the NaVQA / OC-NaVQA layout (e.g. `daaam sim`'s "
+                                                 "questions.json).")],
+    limit: Annotated[Optional[int], typer.Option("--limit", metavar="N", help="Only the first N questions.")] = None,
+    answer_type_given: Annotated[bool, typer.Option(
+        "--answer-type-given/--no-answer-type-given", help="Tell the agent the annotated answer type (DAAAM).")] = True,
+    temporal_filtering: Annotated[bool, typer.Option(
+        "--temporal-filtering/--no-temporal-filtering",
+        help="Cut the memory to each question's current time (DAAAM).")] = True,
+    out_dir: Annotated[Optional[Path], typer.Option(
+        "--out", metavar="DIR", help="Output folder (default RUN/eval/run-<timestamp>/).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics JSON to stdout.")] = False,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Run the agent over a question set and score it with the daaam protocol (see docs/eval_navqa.md)."""
+    import datetime as dt
+    import json
+
+    from daaam_cli.artifacts.scene_graph_io import load_scene_graph, scene_graph_path
+    from daaam_cli.cli.console import console, track
+    from daaam_cli.cli.query_views import print_eval_run, run_dir_of
+    from daaam_cli.evaluate.agent_run import run_question_set
+    from daaam_cli.query.agent import ChatClient, resolve_endpoint
+    from daaam_cli.query.embedding import query_embedder
+
+    graph = load_scene_graph(Path(run))
+    cfg = opts.load_config_for(run_dir_of(Path(run)))
+    client = ChatClient(resolve_endpoint(cfg.query))  # fails fast when no endpoint is configured
+    if out_dir is None:
+        base = run_dir_of(Path(run)) or scene_graph_path(Path(run)).parent
+        out_dir = base / "eval" / f"run-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
+    doc = run_question_set(graph, questions, query_embedder(graph, cfg), cfg.query, out_dir, limit=limit,
+                           answer_type_given=answer_type_given, temporal_filtering=temporal_filtering,
+                           client=client, producer=f"daaam {__version__}",
+                           scene_graph=str(scene_graph_path(Path(run))),
+                           progress=lambda items, what, total: track(items, what, total=total))
+    if as_json:
+        typer.echo(json.dumps(doc, indent=2))
+    else:
+        _print_navqa_metrics(doc)
+        print_eval_run(doc)
+    console.print(f"predictions, traces and metrics written to {out_dir}")
 
 
 # -- utilities --------------------------------------------------------------------------------

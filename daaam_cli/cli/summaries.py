@@ -37,3 +37,29 @@ def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
     if not outcome.skipped:
         table.add_row("time", f"{outcome.seconds:.2f} s")
     console.print(table)
+
+
+def print_map_summary(outcome: StageOutcome, run: Path) -> None:
+    from rich.table import Table
+
+    from daaam_cli.cli.console import out as console
+
+    s = outcome.result
+    if outcome.skipped:
+        console.print(f"map: up to date in {run} (use --force to rerun)")
+    table = Table(title=f"map → {run / 'map'}", show_header=False)
+    table.add_row("frames", str(s.get("frames")))
+    table.add_row("observations", f"{s.get('observations')} in {s.get('tracks')} tracks")
+    table.add_row("fragments", f"{s.get('fragments')} ({s.get('dynamic_fragments')} dynamic)")
+    table.add_row("background", f"{s.get('background_vertices')} vertices, {s.get('background_triangles')} triangles")
+    up = s.get("up_world") or []
+    table.add_row("up / floor", "[" + ", ".join(f"{v:.3f}" for v in up) + f"] ({s.get('up_source')}), floor at "
+                  f"{s.get('floor_height_m')} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")
+    table.add_row("places", f"{s.get('places')} places, {s.get('place_edges')} edges")
+    for name, t in (s.get("timings") or {}).items():
+        table.add_row(f"  {name}", f"{t['median_ms']:.1f} ms/frame median, {t['total_s']:.1f} s total")
+    if s.get("debug_images"):
+        table.add_row("debug images", str(run / "map" / "debug"))
+    if not outcome.skipped:
+        table.add_row("time", f"{outcome.seconds:.1f} s")
+    console.print(table)

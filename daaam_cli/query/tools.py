@@ -44,55 +44,106 @@ def object_record(o: ObjectNode) -> dict[str, Any]:
 
 
 class FeatureIndex:
-    """Object features stacked into one matrix for fast cosine search (rebuilt per graph)."""
+    """Object features stacked into one L2-normalised float32 matrix for fast cosine search.
+
+    Build it once per graph and reuse it across queries: the temporal filter of a query is a
+    mask over ``first_seen_s`` (what :meth:`SceneGraph.at` keeps), not a rebuilt index.
+    Objects without a feature, or whose feature has another length than the most common
+    one, are left out.
+    """
 
     def __init__(self, objects: list[ObjectNode]):
-        dims = {o.feature.shape[0] for o in objects if o.feature is not None}
-        self.dim = max(dims) if dims else 0
+        dims: dict[int, int] = {}
+        for o in objects:
+            if o.feature is not None:
+                dims[o.feature.shape[0]] = dims.get(o.feature.shape[0], 0) + 1
+        self.dim = max(dims, key=lambda d: (dims[d], d)) if dims else 0
         self.objects = [o for o in objects if o.feature is not None and o.feature.shape[0] == self.dim]
+        self.first_seen_s = np.array([o.first_seen_s for o in self.objects], dtype=np.float64)
         if self.objects:
-            mat = np.stack([o.feature for o in self.objects]).astype(np.float32)
+            mat = np.empty((len(self.objects), self.dim), np.float32)
+            for i, o in enumerate(self.objects):
+                mat[i] = o.feature  # type: ignore[assignment]
             norms = np.linalg.norm(mat, axis=1, keepdims=True)
-            self.matrix = mat / np.maximum(norms, 1e-12)
+            np.divide(mat, np.maximum(norms, 1e-12), out=mat)
+            self.matrix = mat
         else:
             self.matrix = np.zeros((0, self.dim), np.float32)
 
-    def search(self, query_vec: np.ndarray, top_k: int) -> list[tuple[ObjectNode, float]]:
-        if not self.objects:
-            return []
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def scores(self, query_vec: np.ndarray) -> np.ndarray:
+        """Cosine similarity of every indexed object to ``query_vec``, shape (N,)."""
         q = np.asarray(query_vec, dtype=np.float32).ravel()
         if q.shape[0] != self.dim:
             # Text-only queries against (text ⊕ image) features: compare on the text part.
-            q = np.concatenate([q, np.zeros(self.dim - q.shape[0], np.float32)])[: self.dim]
+            q = np.concatenate([q, np.zeros(max(0, self.dim - q.shape[0]), np.float32)])[: self.dim]
         q = q / max(float(np.linalg.norm(q)), 1e-12)
-        scores = self.matrix @ q
-        k = min(top_k, len(scores))
-        top = np.argpartition(-scores, k - 1)[:k]
-        top = top[np.argsort(-scores[top], kind="stable")]
-        return [(self.objects[i], float(scores[i])) for i in top]
+        return self.matrix @ q
+
+    def search(self, query_vec: np.ndarray, top_k: int, at_s: float | None = None) -> list[tuple[ObjectNode, float]]:
+        """The ``top_k`` most similar objects, best first; with ``at_s`` only those first seen by then."""
+        if not self.objects or top_k <= 0:
+            return []
+        scores = self.scores(query_vec)
+        if at_s is not None:
+            keep = np.flatnonzero(self.first_seen_s <= at_s)
+            if keep.size == 0:
+                return []
+            sub = scores[keep]
+        else:
+            keep, sub = None, scores
+        k = min(top_k, sub.shape[0])
+        top = np.argpartition(-sub, k - 1)[:k] if k < sub.shape[0] else np.arange(sub.shape[0])
+        top = top[np.argsort(-sub[top], kind="stable")]
+        rows = top if keep is None else keep[top]
+        return [(self.objects[i], float(scores[i])) for i in rows]
+
+
+def _cut_objects(objects: list[ObjectNode], at_s: float | None) -> list[ObjectNode]:
+    """The objects as :meth:`SceneGraph.at` would show them at ``at_s`` (order kept)."""
+    if at_s is None:
+        return objects
+    return SceneGraph(objects=objects).at(at_s).objects
 
 
 def semantic_search(graph: SceneGraph, query: str, embed: EmbedFn, top_k: int = 10,
                     at_s: float | None = None, index: FeatureIndex | None = None) -> list[dict[str, Any]]:
-    """The ``top_k`` objects most similar to ``query`` (cosine of description features)."""
-    g = _cut(graph, at_s)
-    if index is None or at_s is not None:
-        index = FeatureIndex(g.objects)
+    """The ``top_k`` objects most similar to ``query`` (cosine of description features).
+
+    ``index``: a :class:`FeatureIndex` of ``graph.objects`` to reuse across queries; with
+    ``at_s`` it is masked to the objects first seen by then and the hits are cut as
+    :meth:`SceneGraph.at` cuts them.
+    """
+    if index is None:
+        index = FeatureIndex(graph.objects)
+    if not len(index):
+        return []
     q = embed([query])[0]
-    return [{**object_record(o), "score": round(s, 4)} for o, s in index.search(q, top_k)]
+    hits = index.search(q, top_k, at_s=at_s)
+    cut = _cut_objects([o for o, _ in hits], at_s)
+    return [{**object_record(o), "score": round(s, 4)} for o, (_, s) in zip(cut, hits, strict=True)]
 
 
 def fragments_in_radius(graph: SceneGraph, position_xyz: list[float] | np.ndarray, radius_m: float = 2.0,
                         at_s: float | None = None) -> list[dict[str, Any]]:
     """Objects whose position lies within ``radius_m`` of ``position_xyz`` (nearest first)."""
+    from daaam_cli.errors import InputError
+
+    p = np.asarray(position_xyz, dtype=np.float64).ravel()
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise InputError(f"position must be three finite numbers [x, y, z], found {list(np.atleast_1d(p))}")
+    if not radius_m > 0:
+        raise InputError(f"radius must be positive, found {radius_m}")
     g = _cut(graph, at_s)
-    p = np.asarray(position_xyz, dtype=np.float64)
-    out = []
-    for o in g.objects:
-        d = float(np.linalg.norm(np.asarray(o.position_xyz) - p))
-        if d <= radius_m:
-            out.append({**object_record(o), "distance_m": round(d, 3)})
-    return sorted(out, key=lambda r: r["distance_m"])
+    if not g.objects:
+        return []
+    positions = np.array([np.asarray(o.position_xyz, dtype=np.float64) for o in g.objects])
+    dist = np.linalg.norm(positions - p, axis=1)
+    order = np.flatnonzero(dist <= radius_m)
+    order = order[np.argsort(dist[order], kind="stable")]
+    return [{**object_record(g.objects[i]), "distance_m": round(float(dist[i]), 3)} for i in order]
 
 
 def region_information(graph: SceneGraph, at_s: float | None = None) -> list[dict[str, Any]]:
@@ -131,6 +182,10 @@ def objects_in_region(graph: SceneGraph, region_id: int, query: str, embed: Embe
 def agent_trajectory(graph: SceneGraph, start_s: float, end_s: float, num_poses: int = 10,
                      at_s: float | None = None) -> list[dict[str, Any]]:
     """``num_poses`` equally spaced agent poses (position + heading) between two times."""
+    from daaam_cli.errors import InputError
+
+    if num_poses < 1:
+        raise InputError(f"num_poses must be at least 1, found {num_poses}")
     g = _cut(graph, at_s)
     if not g.agent:
         return []

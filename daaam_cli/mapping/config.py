@@ -1,0 +1,104 @@
+"""Configuration of the map stage's front end: segmentation and tracking (paper §3A).
+
+Both dataclasses are self-contained with defaults; the map stage composes them into its
+``MapConfig``. Pixel quantities are given for a 640×480 image and scaled with the image
+area (``*_px``) at run time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from daaam_cli.configuration import doc
+
+
+@dataclass
+class SegmenterConfig:
+    """How each RGB-D frame is split into object segments."""
+
+    name: str = field(default="geometric", metadata=doc(
+        "Segmenter backend: geometric (default, CPU, no weights), oracle (ground-truth instance "
+        "ids of a `daaam sim` recording) or fastsam (ultralytics FastSAM, optional extra)."))
+    min_area_px: int = field(default=300, metadata=doc(
+        "Smallest segment kept, in pixels of a 640×480 image (scaled with the image area)."))
+    max_area_fraction: float = field(default=0.75, metadata=doc(
+        "Segments covering more than this fraction of the image are dropped (room structure)."))
+    up_world: list[float] | None = field(default=None, metadata=doc(
+        "World up direction (e.g. −gravity from ingest); None: estimated online from the camera "
+        "poses and the dominant horizontal planes."))
+    # geometric backend
+    work_scale: float = field(default=0.5, metadata=doc(
+        "geometric: internal resolution as a fraction of the input (0.5 → 320×240 for 640×480)."))
+    max_depth_m: float = field(default=6.0, metadata=doc(
+        "geometric: depth beyond this range is treated as invalid (too noisy to segment)."))
+    depth_edge_abs_m: float = field(default=0.025, metadata=doc(
+        "geometric: depth discontinuity threshold between neighbouring pixels, constant part (m)."))
+    depth_edge_rel: float = field(default=0.03, metadata=doc(
+        "geometric: depth discontinuity threshold, part proportional to depth (× depth)."))
+    concave_edge_deg: float = field(default=30.0, metadata=doc(
+        "geometric: neighbouring normals meeting at a concave crease sharper than this cut segments "
+        "(convex creases, e.g. box corners, never cut)."))
+    color_edge: float = field(default=16.0, metadata=doc(
+        "geometric: colour difference between pixels two apart that cuts segments: 200 × the "
+        "change of chromaticity (r, g)/(r+g+b), which shading does not change, combined with "
+        "`color_intensity_weight` × the change of intensity."))
+    color_intensity_weight: float = field(default=0.1, metadata=doc(
+        "geometric: weight of intensity (0–255) in the colour difference; low, so that the shaded "
+        "faces of one object are not cut apart."))
+    plane_inlier_m: float = field(default=0.02, metadata=doc(
+        "geometric: plane fit inlier distance at 1 m (grows linearly with depth)."))
+    plane_min_fraction: float = field(default=0.04, metadata=doc(
+        "geometric: smallest plane searched for, as a fraction of the valid pixels."))
+    max_planes: int = field(default=5, metadata=doc("geometric: most planes extracted per frame."))
+    wall_min_width_m: float = field(default=2.0, metadata=doc(
+        "geometric: a vertical plane wider than this is a wall (background)."))
+    wall_min_height_m: float = field(default=1.5, metadata=doc(
+        "geometric: a vertical plane reaching this high above the floor is a wall (background); "
+        "1.0 m suffices when it leaves the top of the image. Lower vertical planes (cabinet fronts, "
+        "sofa backs) stay objects."))
+    floor_height_tol_m: float = field(default=0.2, metadata=doc(
+        "geometric: a horizontal plane within this height of the lowest one seen is floor (background)."))
+    support_min_area_m2: float = field(default=0.25, metadata=doc(
+        "geometric: foreground horizontal planes larger than this (table tops, counters) are cut from "
+        "the objects standing on them."))
+    seed: int = field(default=0, metadata=doc("geometric: seed of the RANSAC sampler (deterministic)."))
+    # fastsam backend
+    weights_path: str | None = field(default=None, metadata=doc(
+        "fastsam: local path of the FastSAM weights (e.g. FastSAM-s.pt); nothing is downloaded."))
+    imgsz: int = field(default=640, metadata=doc("fastsam: inference image size."))
+    conf: float = field(default=0.4, metadata=doc("fastsam: confidence threshold."))
+    iou: float = field(default=0.9, metadata=doc("fastsam: NMS IoU threshold."))
+    device: str = field(default="cpu", metadata=doc("fastsam: torch device."))
+
+
+@dataclass
+class TrackerConfig:
+    """BoT-SORT-style association of segments across frames, compensated by the known poses."""
+
+    track_buffer: int = field(default=30, metadata=doc(
+        "Frames a lost track is kept for re-identification before it is removed (authors: 30)."))
+    min_obs_per_track: int = field(default=8, metadata=doc(
+        "Tracks with fewer observations are not turned into fragments (authors: 8)."))
+    high_thresh: float = field(default=0.5, metadata=doc(
+        "Segments scoring at least this are matched in the first stage."))
+    low_thresh: float = field(default=0.1, metadata=doc(
+        "Segments scoring below this are ignored; between low and high they only extend "
+        "existing tracks (second stage)."))
+    new_track_thresh: float = field(default=0.6, metadata=doc(
+        "Unmatched segments scoring at least this start a new track."))
+    match_thresh: float = field(default=0.8, metadata=doc(
+        "Largest association cost (1 − blended IoU) accepted in the first stage."))
+    low_match_thresh: float = field(default=0.5, metadata=doc(
+        "Largest association cost accepted in the second (low-score) stage."))
+    mask_iou_weight: float = field(default=0.5, metadata=doc(
+        "Weight of the mask IoU of the pose-warped track mask in the cost (box IoU gets the rest)."))
+    centroid_gate_m: float = field(default=0.5, metadata=doc(
+        "3D check: a match is rejected when the segment's 3D centroid is farther than this plus "
+        "`centroid_gate_extent` × the track's extent from the track's last centroid."))
+    centroid_gate_extent: float = field(default=1.0, metadata=doc(
+        "3D check: multiple of the track's 3D extent added to the centroid gate."))
+    occluded_fraction: float = field(default=0.8, metadata=doc(
+        "A track whose warped points are hidden behind nearer depth for more than this fraction "
+        "is treated as occluded and not matched in that frame."))
+    track_points: int = field(default=300, metadata=doc(
+        "3D points kept per track (world frame) to warp its mask into the next camera."))

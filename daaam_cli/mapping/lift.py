@@ -1,0 +1,407 @@
+"""3D lifting of tracked 2D masks into world-frame fragments (paper §3A).
+
+A :class:`FragmentAccumulator` is fed one observation at a time (a track id, its mask and
+the RGB-D frame it was seen in) and keeps, per track, a voxel-downsampled world-frame point
+set plus one robust 3D centroid per observation. :meth:`FragmentAccumulator.finalize` turns
+tracks into :class:`Fragment` records: robust bounding box, centroid, per-observation
+timeline and, for objects whose centre moved more than ``dynamic_threshold_m``, a trajectory.
+
+The same calls serve the batch stage (feed every frame, finalize once) and a realtime runner
+(feed each frame as it arrives, finalize tracks as the tracker retires them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from daaam_cli.configuration import doc
+from daaam_cli.core.camera import backproject_pixels
+from daaam_cli.core.types import RGBDFrame
+
+_KEY_OFFSET = 1 << 20  # voxel indices in [-2^20, 2^20) per axis: ±21 km at 2 cm
+_KEY_MASK = (1 << 21) - 1
+
+
+@dataclass
+class LiftConfig:
+    """How masks are lifted to world-frame fragments."""
+
+    voxel_size_m: float = field(default=0.02, metadata=doc(
+        "Voxel size of each fragment's point set (one averaged point per voxel), metres."))
+    max_points_per_fragment: int = field(default=20000, metadata=doc(
+        "Cap on the points kept per fragment (evenly subsampled at finalize; while mapping the "
+        "store keeps at most 4x this many voxels, dropping the least recently seen)."))
+    max_pixels_per_observation: int = field(default=4000, metadata=doc(
+        "Masks with more valid-depth pixels are evenly subsampled to this many before lifting."))
+    min_valid_pixels: int = field(default=20, metadata=doc(
+        "An observation with fewer valid-depth mask pixels gets no 3D centroid (NaN)."))
+    depth_min_m: float = field(default=0.1, metadata=doc("Depth readings below this are ignored, metres."))
+    depth_max_m: float = field(default=6.0, metadata=doc("Depth readings beyond this are ignored, metres."))
+    depth_band_rel: float = field(default=0.25, metadata=doc(
+        "Depth outlier rejection: mask pixels whose depth differs from the mask's median depth by "
+        "more than a band are dropped (mask edges that bleed onto the background). The band is "
+        "the mask's lateral size in metres (its box's longer side × median depth / fx: objects "
+        "are about as deep as they are wide), capped at this fraction of the median depth and "
+        "at least depth_band_min_m."))
+    depth_band_min_m: float = field(default=0.15, metadata=doc("Lower bound of the depth band, metres."))
+    depth_gap_m: float = field(default=0.1, metadata=doc(
+        "Depth outlier rejection, second rule: the mask's depths, sorted, are cut at the first gap "
+        "wider than this (or depth_gap_rel × median depth) on either side of the median, which "
+        "separates the object from background seen past its silhouette."))
+    depth_gap_rel: float = field(default=0.05, metadata=doc("Relative part of the depth gap (× median depth)."))
+    min_obs: int = field(default=8, metadata=doc(
+        "Tracks with fewer observations are not turned into fragments (min_obs_per_track)."))
+    dynamic_threshold_m: float = field(default=1.0, metadata=doc(
+        "A fragment whose centre moves farther than this is dynamic and keeps a trajectory. The "
+        "move is the largest distance between smoothed per-observation centroids minus the "
+        "object's size (the median over observations of the largest side of the observed points' "
+        "5-95 % box): the centroid of the visible surface of a static object shifts by up to its "
+        "size as the viewpoint changes (a 1.2 m table seen from both ends: 0.9-1.1 m)."))
+    smoothing_window: int = field(default=5, metadata=doc(
+        "Running-median window (observations) applied to the per-observation centroids before "
+        "the dynamic test."))
+    bbox_percentiles: tuple[float, float] = field(default=(2.0, 98.0), metadata=doc(
+        "Percentiles of the fragment points that bound its robust bounding box (the box is then "
+        "widened by the share the percentiles cut from a uniformly sampled side, 2 % + 2 %)."))
+
+
+@dataclass
+class Observation:
+    """One lifted mask observation (what a per-observation table row needs)."""
+
+    frame_index: int
+    stamp_ns: int
+    track_id: int
+    centroid_xyz: np.ndarray  # (3,) float64 world, NaN when too few valid depth pixels
+    pixel_area: int  # mask pixels
+    num_valid_px: int  # mask pixels with usable depth after outlier rejection
+    bbox_xyxy: tuple[int, int, int, int]  # mask box in pixels, inclusive (x0, y0, x1, y1)
+    extent_m: float = float("nan")  # largest side of the 5-95 % box of the observed points
+
+
+@dataclass
+class Fragment:
+    """A tracked object lifted to 3D. All positions in the world frame, metres.
+
+    ``centroid_xyz`` is the centre of the robust, world-axis-aligned bounding box (percentiles
+    of the voxelised surface points, so uneven sampling of the surface does not pull it, and
+    stray points do not stretch it); for a dynamic
+    fragment the box, centroid and points describe its last position.
+    Per-observation arrays (``obs_*``) are in feeding order (time order).
+    """
+
+    fragment_id: int
+    track_id: int
+    num_obs: int
+    first_frame_index: int
+    last_frame_index: int
+    first_stamp_ns: int
+    last_stamp_ns: int
+    centroid_xyz: np.ndarray  # (3,) float64
+    bbox_min_xyz: np.ndarray  # (3,) float64
+    bbox_max_xyz: np.ndarray  # (3,) float64
+    extent_xyz: np.ndarray  # (3,) float64
+    points_xyz: np.ndarray  # (N, 3) float32
+    points_rgb: np.ndarray  # (N, 3) uint8
+    obs_frame_index: np.ndarray  # (M,) int64
+    obs_stamp_ns: np.ndarray  # (M,) int64
+    obs_centroid_xyz: np.ndarray  # (M, 3) float64, NaN rows where no valid depth
+    obs_pixel_area: np.ndarray  # (M,) int64
+    obs_bbox_xyxy: np.ndarray  # (M, 4) int32
+    obs_extent_m: np.ndarray  # (M,) float64, NaN where no valid depth
+    is_dynamic: bool
+    centroid_spread_m: float  # max distance between smoothed observation centroids
+    displacement_m: float  # centroid_spread_m minus the object's size (≥ 0): the move the dynamic test uses
+    trajectory_stamp_ns: np.ndarray | None = None  # (K,) int64, dynamic fragments only
+    trajectory_xyz: np.ndarray | None = None  # (K, 3) float64, smoothed centroids
+
+    @property
+    def num_points(self) -> int:
+        return int(self.points_xyz.shape[0])
+
+
+@dataclass
+class _VoxelChunk:
+    keys: np.ndarray  # (K,) int64 packed voxel index
+    sums_xyz: np.ndarray  # (K, 3) float64
+    sums_rgb: np.ndarray  # (K, 3) float64
+    counts: np.ndarray  # (K,) int64
+    last_obs: np.ndarray  # (K,) int64, index of the last observation that hit the voxel
+
+
+@dataclass
+class _TrackState:
+    frame_index: list[int] = field(default_factory=list)
+    stamp_ns: list[int] = field(default_factory=list)
+    centroid: list[np.ndarray] = field(default_factory=list)
+    pixel_area: list[int] = field(default_factory=list)
+    bbox: list[tuple[int, int, int, int]] = field(default_factory=list)
+    extent: list[float] = field(default_factory=list)
+    store: _VoxelChunk | None = None
+    pending: list[_VoxelChunk] = field(default_factory=list)
+    pending_size: int = 0
+
+
+def _pack_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    idx = np.floor(points / voxel_size).astype(np.int64) + _KEY_OFFSET
+    np.clip(idx, 0, _KEY_MASK, out=idx)
+    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
+
+
+def _merge_chunks(chunks: list[_VoxelChunk]) -> _VoxelChunk:
+    """Merge voxel chunks (given in observation order) into one with unique keys."""
+    if len(chunks) == 1:
+        return chunks[0]
+    keys = np.concatenate([c.keys for c in chunks])
+    last_obs = np.concatenate([c.last_obs for c in chunks])
+    uniq, inverse = np.unique(keys, return_inverse=True)
+    n = uniq.size
+    sums_xyz = np.empty((n, 3))
+    sums_rgb = np.empty((n, 3))
+    xyz = np.concatenate([c.sums_xyz for c in chunks])
+    rgb = np.concatenate([c.sums_rgb for c in chunks])
+    for a in range(3):
+        sums_xyz[:, a] = np.bincount(inverse, weights=xyz[:, a], minlength=n)
+        sums_rgb[:, a] = np.bincount(inverse, weights=rgb[:, a], minlength=n)
+    counts = np.bincount(inverse, weights=np.concatenate([c.counts for c in chunks]), minlength=n)
+    last = np.full(n, -1, dtype=np.int64)
+    np.maximum.at(last, inverse, last_obs)
+    return _VoxelChunk(uniq, sums_xyz, sums_rgb, counts.astype(np.int64), last)
+
+
+def _running_median(values: np.ndarray, window: int) -> np.ndarray:
+    if window <= 1 or values.shape[0] < 3:
+        return values.copy()
+    from scipy.ndimage import median_filter
+
+    w = min(window, values.shape[0] if values.shape[0] % 2 else values.shape[0] - 1)
+    return median_filter(values, size=(w, 1), mode="nearest")
+
+
+def _max_pairwise_distance(points: np.ndarray, limit: int = 1500) -> float:
+    if points.shape[0] < 2:
+        return 0.0
+    if points.shape[0] > limit:
+        points = points[np.linspace(0, points.shape[0] - 1, limit).astype(int)]
+    from scipy.spatial.distance import pdist
+
+    return float(pdist(points).max())
+
+
+class FragmentAccumulator:
+    """Accumulates per-track world-frame geometry from masked depth.
+
+    ``add`` costs O(mask pixels) for the mask scan plus O(max_pixels_per_observation log) for
+    the voxel update; it never touches other tracks.
+    """
+
+    def __init__(self, config: LiftConfig | None = None) -> None:
+        self.config = config or LiftConfig()
+        self._tracks: dict[int, _TrackState] = {}
+        self._next_fragment_id = 0
+
+    @property
+    def track_ids(self) -> list[int]:
+        return list(self._tracks)
+
+    def num_observations(self, track_id: int) -> int:
+        state = self._tracks.get(track_id)
+        return 0 if state is None else len(state.frame_index)
+
+    def add(self, frame_index: int, stamp_ns: int, track_id: int, mask: np.ndarray, frame: RGBDFrame,
+            bbox_xyxy: tuple[int, int, int, int] | None = None) -> Observation:
+        """Lift one mask of ``frame`` for ``track_id``.
+
+        ``mask``: (H, W) bool in the frame's image. ``bbox_xyxy`` (optional, inclusive pixel
+        box that contains the mask) only speeds up the mask scan.
+        Returns the :class:`Observation` (its centroid is NaN when the mask has fewer than
+        ``min_valid_pixels`` usable depth readings; the observation still counts).
+        """
+        cfg = self.config
+        depth = frame.depth_m
+        H, W = depth.shape
+        if mask.shape != (H, W):
+            raise ValueError(f"mask shape {mask.shape} does not match the frame's depth {depth.shape}")
+        if bbox_xyxy is not None:
+            x0, y0, x1, y1 = (int(v) for v in bbox_xyxy)
+            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W - 1), min(y1, H - 1)
+            sub = np.flatnonzero(mask[y0:y1 + 1, x0:x1 + 1])  # 1-D nonzero: ~10x faster than 2-D
+            w_sub = x1 - x0 + 1
+            flat = (sub // w_sub + y0) * W + (sub % w_sub + x0)
+        else:
+            flat = np.flatnonzero(mask)
+        area = int(flat.size)
+        if area:
+            cols = flat % W
+            box = (int(cols.min()), int(flat[0] // W), int(cols.max()), int(flat[-1] // W))
+        else:
+            box = (0, 0, -1, -1)
+        d = depth.reshape(-1)[flat]
+        ok = (d >= cfg.depth_min_m) & (d <= cfg.depth_max_m)  # NaN fails both
+        flat = flat[ok]
+        if flat.size > cfg.max_pixels_per_observation:
+            step = flat.size / cfg.max_pixels_per_observation
+            flat = flat[(np.arange(cfg.max_pixels_per_observation) * step).astype(np.int64)]
+        state = self._tracks.setdefault(track_id, _TrackState())
+        obs_idx = len(state.frame_index)
+        centroid = np.full(3, np.nan)
+        extent = float("nan")
+        num_valid = 0
+        if flat.size >= cfg.min_valid_pixels:
+            flat = self._depth_inliers(depth.reshape(-1), flat, box, float(frame.intrinsics.fx))
+            num_valid = int(flat.size)
+        if num_valid >= cfg.min_valid_pixels:
+            pts_cam = backproject_pixels(depth, frame.intrinsics, flat)
+            T = np.asarray(frame.T_world_cam, dtype=np.float64)
+            pts = pts_cam.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+            lo, centroid, hi = np.percentile(pts, [5.0, 50.0, 95.0], axis=0)
+            extent = float(np.max(hi - lo))
+            rgb = frame.rgb.reshape(-1, 3)[flat].astype(np.float64)
+            keys = _pack_keys(pts, cfg.voxel_size_m)
+            uniq, inverse = np.unique(keys, return_inverse=True)
+            n = uniq.size
+            sums_xyz = np.empty((n, 3))
+            sums_rgb = np.empty((n, 3))
+            for a in range(3):
+                sums_xyz[:, a] = np.bincount(inverse, weights=pts[:, a], minlength=n)
+                sums_rgb[:, a] = np.bincount(inverse, weights=rgb[:, a], minlength=n)
+            counts = np.bincount(inverse, minlength=n).astype(np.int64)
+            state.pending.append(_VoxelChunk(uniq, sums_xyz, sums_rgb, counts, np.full(n, obs_idx, np.int64)))
+            state.pending_size += n
+            if state.pending_size > max(4096, cfg.max_points_per_fragment):
+                self._compact(state)
+        state.frame_index.append(int(frame_index))
+        state.stamp_ns.append(int(stamp_ns))
+        state.centroid.append(centroid)
+        state.pixel_area.append(area)
+        state.bbox.append(box)
+        state.extent.append(extent)
+        return Observation(int(frame_index), int(stamp_ns), int(track_id), centroid, area, num_valid, box, extent)
+
+    def _depth_inliers(self, depth_flat: np.ndarray, flat: np.ndarray, box: tuple[int, int, int, int],
+                       fx: float) -> np.ndarray:
+        """Drop mask pixels whose depth belongs to background seen past the object's outline."""
+        cfg = self.config
+        order = np.argsort(depth_flat[flat], kind="stable")
+        flat = flat[order]
+        d = depth_flat[flat]
+        m = d.size // 2
+        med = float(d[m])
+        gap = max(cfg.depth_gap_m, cfg.depth_gap_rel * med)
+        jumps = np.flatnonzero(np.diff(d) > gap)  # a jump at k separates d[k] and d[k + 1]
+        lo = int(jumps[jumps < m].max()) + 1 if np.any(jumps < m) else 0
+        hi = int(jumps[jumps >= m].min()) + 1 if np.any(jumps >= m) else d.size
+        lateral_m = (max(box[2] - box[0], box[3] - box[1]) + 1) * med / fx
+        band = max(cfg.depth_band_min_m, min(cfg.depth_band_rel * med, lateral_m))
+        keep = np.zeros(d.size, dtype=bool)
+        keep[lo:hi] = True
+        keep &= np.abs(d - med) <= band
+        return np.sort(flat[keep])
+
+    def _compact(self, state: _TrackState) -> None:
+        chunks = ([state.store] if state.store is not None else []) + state.pending
+        if not chunks:
+            return
+        merged = _merge_chunks(chunks)
+        cap = 4 * self.config.max_points_per_fragment
+        if merged.keys.size > cap:
+            keep = np.sort(np.argsort(-merged.last_obs, kind="stable")[:cap])
+            merged = _VoxelChunk(merged.keys[keep], merged.sums_xyz[keep], merged.sums_rgb[keep],
+                                 merged.counts[keep], merged.last_obs[keep])
+        state.store = merged
+        state.pending = []
+        state.pending_size = 0
+
+    def finalize(self, min_obs: int | None = None, dynamic_threshold_m: float | None = None,
+                 track_ids: list[int] | None = None) -> list[Fragment]:
+        """Turn tracks into fragments and forget them.
+
+        ``track_ids``: the tracks to finalize (default: all, e.g. at the end of a batch run;
+        a realtime runner passes the tracks its tracker retired). Tracks with fewer than
+        ``min_obs`` observations, or with no observation that had usable depth, are dropped.
+        Fragment ids are assigned in order of first observation, continuing across calls.
+        """
+        cfg = self.config
+        min_obs = cfg.min_obs if min_obs is None else min_obs
+        thr = cfg.dynamic_threshold_m if dynamic_threshold_m is None else dynamic_threshold_m
+        ids = list(self._tracks) if track_ids is None else [t for t in track_ids if t in self._tracks]
+        states = [(tid, self._tracks.pop(tid)) for tid in ids]
+        states.sort(key=lambda s: (s[1].frame_index[0] if s[1].frame_index else 0, s[0]))
+        out = []
+        for tid, state in states:
+            if len(state.frame_index) < min_obs:
+                continue
+            frag = self._build(tid, state, thr)
+            if frag is not None:
+                out.append(frag)
+        return out
+
+    def _build(self, track_id: int, state: _TrackState, thr: float) -> Fragment | None:
+        cfg = self.config
+        self._compact(state)
+        if state.store is None or state.store.keys.size == 0:
+            return None
+        store = state.store
+        cent = np.vstack(state.centroid)
+        valid = np.all(np.isfinite(cent), axis=1)
+        valid_idx = np.flatnonzero(valid)
+        smooth = _running_median(cent[valid_idx], cfg.smoothing_window)
+        spread = _max_pairwise_distance(smooth)
+        extents = np.asarray(state.extent, dtype=np.float64)
+        size = float(np.median(extents[valid_idx])) if valid_idx.size else 0.0
+        displacement = max(0.0, spread - size)
+        is_dynamic = displacement > thr
+        sel = np.ones(store.keys.size, dtype=bool)
+        traj_stamp = traj_xyz = None
+        if is_dynamic:
+            # Keep the geometry of the last position: voxels last hit by observations whose
+            # smoothed centre lies within half the object's size of the final one.
+            near = np.linalg.norm(smooth - smooth[-1], axis=1) <= max(0.5 * size, 0.05)
+            near_obs = np.zeros(len(state.frame_index), dtype=bool)
+            near_obs[valid_idx[near]] = True
+            sel = near_obs[store.last_obs]
+            traj_stamp = np.asarray(state.stamp_ns, dtype=np.int64)[valid_idx]
+            traj_xyz = smooth.astype(np.float64)
+        counts = store.counts[sel].astype(np.float64)[:, None]
+        pts = store.sums_xyz[sel] / counts
+        rgb = store.sums_rgb[sel] / counts
+        if pts.shape[0] > cfg.max_points_per_fragment:
+            pick = np.linspace(0, pts.shape[0] - 1, cfg.max_points_per_fragment).astype(np.int64)
+            pts, rgb = pts[pick], rgb[pick]
+        q_lo, q_hi = cfg.bbox_percentiles
+        lo, hi = np.percentile(pts, [q_lo, q_hi], axis=0)
+        # widen the percentile box to the full range a uniform spread would have
+        # (the 2-98 % box of a uniformly sampled side is 96 % of it)
+        span = hi - lo
+        lo = lo - span * q_lo / max(q_hi - q_lo, 1e-6)
+        hi = hi + span * (100.0 - q_hi) / max(q_hi - q_lo, 1e-6)
+        frag = Fragment(
+            fragment_id=self._next_fragment_id,
+            track_id=int(track_id),
+            num_obs=len(state.frame_index),
+            first_frame_index=state.frame_index[0],
+            last_frame_index=state.frame_index[-1],
+            first_stamp_ns=state.stamp_ns[0],
+            last_stamp_ns=state.stamp_ns[-1],
+            centroid_xyz=(lo + hi) / 2.0,
+            bbox_min_xyz=lo,
+            bbox_max_xyz=hi,
+            extent_xyz=hi - lo,
+            points_xyz=pts.astype(np.float32),
+            points_rgb=np.clip(np.rint(rgb), 0, 255).astype(np.uint8),
+            obs_frame_index=np.asarray(state.frame_index, dtype=np.int64),
+            obs_stamp_ns=np.asarray(state.stamp_ns, dtype=np.int64),
+            obs_centroid_xyz=cent,
+            obs_pixel_area=np.asarray(state.pixel_area, dtype=np.int64),
+            obs_bbox_xyxy=np.asarray(state.bbox, dtype=np.int32).reshape(-1, 4),
+            obs_extent_m=extents,
+            is_dynamic=bool(is_dynamic),
+            centroid_spread_m=spread,
+            displacement_m=displacement,
+            trajectory_stamp_ns=traj_stamp,
+            trajectory_xyz=traj_xyz,
+        )
+        self._next_fragment_id += 1
+        return frag

@@ -1,0 +1,193 @@
+"""The map stage as step functions: one call per frame, one ``finish`` at the end.
+
+:class:`MapStep` owns the segmenter, the tracker, the fragment accumulator and the
+background volume; the batch stage (``mapping/stage.py``) and the realtime runner feed it
+the same frames in order. Everything here is arrays in, dataclasses out.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.core.types import RGBDFrame
+from daaam_cli.mapping.background import BackgroundVolume
+from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
+from daaam_cli.mapping.places import PlacesResult, extract_places
+from daaam_cli.mapping.segment import make_segmenter
+from daaam_cli.mapping.stage_config import MapConfig
+from daaam_cli.mapping.track import TrackedSegment, Tracker
+
+SUBSTAGES = ("segment", "track", "lift", "integrate", "places")
+
+
+@dataclass
+class ObservationRow:
+    frame_index: int
+    stamp_ns: int
+    track_id: int
+    box_xyxy: np.ndarray
+    area_px: int
+    score: float
+    centroid_xyz: np.ndarray
+    mask_box: list[int]
+    mask_png: bytes
+    gt_id: int
+
+
+@dataclass
+class FrameOutput:
+    frame_index: int
+    tracked: list[TrackedSegment]
+    rows: list[ObservationRow]
+
+
+@dataclass
+class MapResult:
+    fragments: list[Fragment]
+    track_to_fragment: dict[int, int]
+    observations: list[ObservationRow]
+    places: PlacesResult
+    place_seen_ns: dict[int, tuple[int, int, int]]  # place id → (first, last, frames seen)
+    background: BackgroundVolume
+    poses: list[tuple[int, int, np.ndarray]]  # (frame index, stamp_ns, T_world_cam)
+    timings_ms: dict[str, list[float]]
+    tracker_counts: dict[str, int]
+    frames_without_depth: int
+
+    def fragment_gt_id(self, fragment: Fragment) -> int:
+        ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
+        return int(np.bincount(ids).argmax()) if ids else -1
+
+
+@dataclass
+class _PlaceView:
+    """A coarse record of each frame for the place visibility test done at the end."""
+
+    stamp_ns: int
+    T_world_cam: np.ndarray
+    K: np.ndarray
+    size: tuple[int, int]
+    depth_small: np.ndarray  # (h, w) float32 min-pooled depth, 0 = none
+    scale: int
+
+
+@dataclass
+class MapStep:
+    cfg: MapConfig
+    up_world: np.ndarray | None = None
+    timings_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+
+    def __post_init__(self) -> None:
+        import cv2
+
+        cv2.setNumThreads(1)
+        context: dict[str, Any] = {}
+        if self.up_world is not None:
+            context["up_world"] = tuple(float(v) for v in self.up_world)
+        self.segmenter = make_segmenter(self.cfg.segmenter, **context)
+        self.tracker = Tracker(self.cfg.tracker)
+        self.lifter = FragmentAccumulator(self.cfg.lift)
+        self.background = BackgroundVolume(self.cfg.background)
+        self.rows: list[ObservationRow] = []
+        self.poses: list[tuple[int, int, np.ndarray]] = []
+        self._views: list[_PlaceView] = []
+        self._count = 0
+        self.frames_without_depth = 0
+
+    def _tick(self, name: str, start: float) -> float:
+        now = time.perf_counter()
+        self.timings_ms[name].append((now - start) * 1e3)
+        return now
+
+    def step(self, frame: RGBDFrame) -> FrameOutput:
+        """Segment, track, lift and integrate one frame."""
+        from daaam_cli.artifacts.map_tables import encode_mask
+
+        t = time.perf_counter()
+        valid = np.count_nonzero(frame.depth_m > 0)
+        if valid == 0:
+            self.frames_without_depth += 1
+        segments = self.segmenter.segment(frame) if valid else []
+        t = self._tick("segment", t)
+        tracked = self.tracker.step(frame, segments)
+        t = self._tick("track", t)
+        rows = []
+        exclude = np.zeros(frame.depth_m.shape, bool)
+        for ts in tracked:
+            seg = ts.segment
+            obs = self.lifter.add(frame.index, frame.stamp_ns, ts.track_id, seg.mask, frame)
+            box, png = encode_mask(seg.mask, seg.box_xyxy)
+            rows.append(ObservationRow(frame.index, frame.stamp_ns, ts.track_id, seg.box_xyxy.astype(np.float32),
+                                       int(seg.area_px), float(seg.score), np.asarray(obs.centroid_xyz), box, png,
+                                       -1 if seg.gt_id is None else int(seg.gt_id)))
+            exclude |= seg.mask
+        self.rows.extend(rows)
+        t = self._tick("lift", t)
+        if valid and self._count % max(1, self.cfg.integrate_stride) == 0:
+            self.background.integrate(frame, exclude)
+        self._tick("integrate", t)
+        self.poses.append((frame.index, frame.stamp_ns, np.asarray(frame.T_world_cam)))
+        self._views.append(self._view(frame))
+        self._count += 1
+        return FrameOutput(frame.index, tracked, rows)
+
+    @staticmethod
+    def _view(frame: RGBDFrame, scale: int = 16) -> _PlaceView:
+        d = np.where(frame.depth_m > 0, frame.depth_m, np.inf)
+        h, w = d.shape
+        hs, ws = h // scale, w // scale
+        small = d[: hs * scale, : ws * scale].reshape(hs, scale, ws, scale).min(axis=(1, 3))
+        small = np.where(np.isfinite(small), small, 0.0).astype(np.float32)
+        return _PlaceView(frame.stamp_ns, np.asarray(frame.T_world_cam), frame.intrinsics.K, (w, h), small, scale)
+
+    def finish(self) -> MapResult:
+        """Fragments from the tracks, places from the background volume."""
+        t = time.perf_counter()
+        fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
+        track_to_fragment = {f.track_id: f.fragment_id for f in fragments}
+        surface = self.background.extract_points()
+        static_pts = [f.points_xyz for f in fragments if not f.is_dynamic and len(f.points_xyz)]
+        obstacles = np.concatenate(static_pts) if static_pts else None
+        T = np.stack([p[2] for p in self.poses]) if self.poses else np.zeros((0, 4, 4))
+        places = extract_places(surface.points_xyz, surface.normals_xyz, T, self.up_world, obstacles,
+                                self.cfg.places)
+        seen = self._place_visibility(places)
+        self._tick("places", t)
+        return MapResult(fragments, track_to_fragment, self.rows, places, seen, self.background, self.poses,
+                         dict(self.timings_ms), dict(vars(self.tracker.counts)),
+                         self.frames_without_depth)
+
+    def _place_visibility(self, places: PlacesResult) -> dict[int, tuple[int, int, int]]:
+        """First/last stamp at which each place's floor point was in view and not occluded."""
+        if not places.places or not self._views:
+            return {}
+        pts = np.stack([p.floor_xyz for p in places.places])
+        first = np.full(len(pts), -1, np.int64)
+        last = np.full(len(pts), -1, np.int64)
+        count = np.zeros(len(pts), np.int64)
+        max_d = self.cfg.place_visibility_depth_m
+        for v in self._views:
+            R = v.T_world_cam[:3, :3]
+            p_cam = (pts - v.T_world_cam[:3, 3]) @ R
+            z = p_cam[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = v.K[0, 0] * p_cam[:, 0] / z + v.K[0, 2]
+                vv = v.K[1, 1] * p_cam[:, 1] / z + v.K[1, 2]
+            ok = (z > 0.1) & (z < max_d) & (u >= 0) & (u < v.size[0]) & (vv >= 0) & (vv < v.size[1])
+            idx = np.flatnonzero(ok)
+            if idx.size:
+                ui = np.clip((u[idx] // v.scale).astype(int), 0, v.depth_small.shape[1] - 1)
+                vi = np.clip((vv[idx] // v.scale).astype(int), 0, v.depth_small.shape[0] - 1)
+                d = v.depth_small[vi, ui]
+                # min-pooled depth (nearest surface in the block): visible unless something is in front
+                vis = (d > 0) & (z[idx] <= d + 0.5)
+                hit = idx[vis]
+                first[hit] = np.where(first[hit] < 0, v.stamp_ns, first[hit])
+                last[hit] = v.stamp_ns
+                count[hit] += 1
+        return {p.place_id: (int(first[k]), int(last[k]), int(count[k])) for k, p in enumerate(places.places)}

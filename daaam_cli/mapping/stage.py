@@ -1,0 +1,157 @@
+"""Wiring of the map stage: frames.parquet → MapStep → map/ artifacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.artifacts import frames as frames_artifact
+from daaam_cli.artifacts import layout
+from daaam_cli.artifacts import map_tables as mt
+from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
+from daaam_cli.artifacts.parquet_io import TableHeader, write_table
+from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
+from daaam_cli.configuration import config_hash
+from daaam_cli.errors import InputError
+
+OUTPUTS = [layout.MAP_OBSERVATIONS, layout.MAP_FRAGMENTS, layout.MAP_PLACES, layout.MAP_PLACE_EDGES,
+           layout.MAP_BACKGROUND_MESH, layout.MAP_TRAJECTORY, layout.MAP_SUMMARY]
+
+
+def _header(fmt: str, cfg_hash: str, extra: dict[str, Any] | None = None) -> TableHeader:
+    return TableHeader(format=fmt, schema_version=mt.SCHEMA_VERSION, config_hash=cfg_hash, extra=extra or {})
+
+
+def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.ndarray | None) -> dict[str, Any]:
+    import open3d as o3d
+    import pyarrow as pa
+
+    from daaam_cli.mapping.pipeline import MapResult
+
+    assert isinstance(result, MapResult)
+    rows = result.observations
+    write_table(run / layout.MAP_OBSERVATIONS, pa.Table.from_pydict({
+        "frame_index": [r.frame_index for r in rows],
+        "stamp_ns": [r.stamp_ns for r in rows],
+        "track_id": [r.track_id for r in rows],
+        "fragment_id": [result.track_to_fragment.get(r.track_id, -1) for r in rows],
+        "box_xyxy": [r.box_xyxy.tolist() for r in rows],
+        "area_px": [r.area_px for r in rows],
+        "score": [r.score for r in rows],
+        "centroid_xyz": [np.asarray(r.centroid_xyz, float).tolist() for r in rows],
+        "mask_box": [r.mask_box for r in rows],
+        "mask_png": [r.mask_png for r in rows],
+        "gt_id": [r.gt_id for r in rows],
+    }, schema=mt.observations_schema()), _header(mt.OBS_FORMAT, cfg_hash))
+    frags = result.fragments
+    write_table(run / layout.MAP_FRAGMENTS, pa.Table.from_pydict({
+        "fragment_id": [f.fragment_id for f in frags],
+        "track_id": [f.track_id for f in frags],
+        "num_obs": [f.num_obs for f in frags],
+        "first_frame_index": [f.first_frame_index for f in frags],
+        "last_frame_index": [f.last_frame_index for f in frags],
+        "first_stamp_ns": [f.first_stamp_ns for f in frags],
+        "last_stamp_ns": [f.last_stamp_ns for f in frags],
+        "centroid_xyz": [f.centroid_xyz.tolist() for f in frags],
+        "bbox_min_xyz": [f.bbox_min_xyz.tolist() for f in frags],
+        "bbox_max_xyz": [f.bbox_max_xyz.tolist() for f in frags],
+        "extent_xyz": [f.extent_xyz.tolist() for f in frags],
+        "dynamic": [bool(f.is_dynamic) for f in frags],
+        "displacement_m": [float(f.displacement_m) for f in frags],
+        "trajectory_stamp_ns": [[] if f.trajectory_stamp_ns is None else f.trajectory_stamp_ns.tolist() for f in frags],
+        "trajectory_xyz": [[] if f.trajectory_xyz is None else f.trajectory_xyz.ravel().tolist() for f in frags],
+        "num_points": [len(f.points_xyz) for f in frags],
+        "points_xyz_f32": [np.asarray(f.points_xyz, np.float32).tobytes() for f in frags],
+        "points_rgb_u8": [np.asarray(f.points_rgb, np.uint8).tobytes() for f in frags],
+        "gt_id": [result.fragment_gt_id(f) for f in frags],
+    }, schema=mt.fragments_schema()), _header(mt.FRAG_FORMAT, cfg_hash))
+    pr = result.places
+    places_extra = {"up_world": np.asarray(pr.up_world).tolist(), "up_source": pr.up_source,
+                    "floor_height_m": None if not pr.floor_found else float(pr.floor_height_m), "note": pr.note}
+    write_table(run / layout.MAP_PLACES, pa.Table.from_pydict({
+        "place_id": [p.place_id for p in pr.places],
+        "centre_xyz": [np.asarray(p.centre_xyz).tolist() for p in pr.places],
+        "floor_xyz": [np.asarray(p.floor_xyz).tolist() for p in pr.places],
+        "corners_xyz": [np.asarray(p.corners_xyz).ravel().tolist() for p in pr.places],
+        "size_m": [list(p.size_m) for p in pr.places],
+        "side_labels": [list(p.side_labels) for p in pr.places],
+        "first_seen_ns": [result.place_seen_ns.get(p.place_id, (-1, -1, 0))[0] for p in pr.places],
+        "last_seen_ns": [result.place_seen_ns.get(p.place_id, (-1, -1, 0))[1] for p in pr.places],
+        "num_frames_seen": [result.place_seen_ns.get(p.place_id, (-1, -1, 0))[2] for p in pr.places],
+    }, schema=mt.places_schema()), _header(mt.PLACES_FORMAT, cfg_hash, places_extra))
+    write_table(run / layout.MAP_PLACE_EDGES, pa.Table.from_pydict({
+        "place_a": [e.place_a for e in pr.edges], "place_b": [e.place_b for e in pr.edges],
+        "overlap_m": [float(e.overlap_m) for e in pr.edges],
+    }, schema=mt.edges_schema()), _header(mt.EDGES_FORMAT, cfg_hash))
+    write_table(run / layout.MAP_TRAJECTORY, pa.Table.from_pydict({
+        "frame_index": [p[0] for p in result.poses], "stamp_ns": [p[1] for p in result.poses],
+        "T_world_cam": [np.asarray(p[2]).ravel().tolist() for p in result.poses],
+    }, schema=mt.trajectory_schema()), _header(mt.TRAJ_FORMAT, cfg_hash))
+    mesh = result.background.extract_mesh()
+    with atomic_path(run / layout.MAP_BACKGROUND_MESH) as tmp:
+        ply = tmp.with_suffix(".ply")
+        if not o3d.io.write_triangle_mesh(str(ply), mesh):
+            raise InputError(f"could not write the background mesh to '{run / layout.MAP_BACKGROUND_MESH}'")
+        ply.replace(tmp)
+    timings = {k: {"median_ms": round(float(np.median(v)), 3), "total_s": round(float(np.sum(v)) / 1e3, 3)}
+               for k, v in result.timings_ms.items() if v}
+    summary = {
+        "frames": len(result.poses),
+        "frames_without_depth": result.frames_without_depth,
+        "observations": len(rows),
+        "tracks": len({r.track_id for r in rows}),
+        "fragments": len(frags),
+        "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),
+        "places": len(pr.places),
+        "place_edges": len(pr.edges),
+        "floor_found": bool(pr.floor_found),
+        "floor_height_m": places_extra["floor_height_m"],
+        "up_world": places_extra["up_world"],
+        "up_source": pr.up_source,
+        "background_vertices": len(mesh.vertices),
+        "background_triangles": len(mesh.triangles),
+        "tracker": result.tracker_counts,
+        "timings": timings,
+        "note": pr.note,
+    }
+    write_json_atomic(run / layout.MAP_SUMMARY, summary)
+    return summary
+
+
+def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None) -> StageOutcome:
+    from daaam_cli.mapping.pipeline import MapStep
+
+    run = RunDir(run_path)
+    ingest = run.require_stage("ingest", hint=f"daaam ingest SRC --out {run_path}")
+    frames_path = run / layout.FRAMES
+    info = frames_artifact.frames_info(frames_path)
+    n_debug = cfg.map.debug_images if debug_images is None else debug_images
+    section_hash = config_hash(cfg.map)
+    fingerprint = fingerprint_of("map", section_hash, ingest.get("fingerprint"), n_debug)
+
+    def body() -> dict[str, Any]:
+        step = MapStep(cfg.map, info.up_world)
+        stride = max(1, cfg.map.frame_stride)
+        debug_every = max(1, info.num_frames // max(1, n_debug)) if n_debug else 0
+        debug_dir = run / layout.MAP_DEBUG_DIR
+        written = 0
+        for frame in frames_artifact.iter_frames(frames_path):
+            if frame.index % stride:
+                continue
+            out = step.step(frame)
+            if n_debug and written < n_debug and frame.index % debug_every == 0:
+                from daaam_cli.mapping.debug import write_overlay
+
+                write_overlay(debug_dir / f"frame_{frame.index:06d}.png", frame, out.tracked)
+                written += 1
+        if step.frames_without_depth == len(step.poses):
+            raise InputError(f"'{frames_path}': none of the {len(step.poses)} frames has valid depth; "
+                             "check the depth topic / depth scale of the recording")
+        result = step.finish()
+        summary = write_map_artifacts(run, result, section_hash, info.up_world)
+        summary["debug_images"] = written
+        return summary
+
+    return run.run_stage("map", fingerprint, OUTPUTS, body, force=force)

@@ -1,0 +1,29 @@
+"""The map stage's configuration section: its sub-stages' dataclasses composed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from daaam_cli.configuration import doc
+from daaam_cli.mapping.background import BackgroundConfig
+from daaam_cli.mapping.config import SegmenterConfig, TrackerConfig
+from daaam_cli.mapping.lift import LiftConfig
+from daaam_cli.mapping.places import PlacesConfig
+
+
+@dataclass
+class MapConfig:
+    """Segmentation, tracking, lifting, background volume and places."""
+
+    segmenter: SegmenterConfig = field(default_factory=SegmenterConfig, metadata=doc("Per-frame segmentation."))
+    tracker: TrackerConfig = field(default_factory=TrackerConfig, metadata=doc("BoT-SORT-style tracking."))
+    lift: LiftConfig = field(default_factory=LiftConfig, metadata=doc("Lifting fragments to 3D."))
+    background: BackgroundConfig = field(default_factory=BackgroundConfig, metadata=doc("Background TSDF."))
+    places: PlacesConfig = field(default_factory=PlacesConfig, metadata=doc("Traversability places."))
+    frame_stride: int = field(default=1, metadata=doc("Process every n-th ingested frame."))
+    integrate_stride: int = field(default=1, metadata=doc(
+        "Integrate every n-th processed frame into the background volume."))
+    place_visibility_depth_m: float = field(default=4.0, metadata=doc(
+        "A place counts as observed in a frame when its floor point is in view within this range, metres."))
+    debug_images: int = field(default=0, metadata=doc(
+        "Write this many overlay pictures of fragments and track ids to RUN/map/debug/."))

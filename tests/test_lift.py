@@ -1,0 +1,196 @@
+"""Camera maths and 3D lifting of tracked masks, checked against an exactly rendered room."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synth_room import cached_sequence
+
+from daaam_cli.core.camera import backproject, in_image, pixel_rays, project, transform_points
+from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
+from daaam_cli.mapping.lift import FragmentAccumulator, LiftConfig
+
+
+@pytest.fixture(scope="module")
+def room():
+    # y-down world (like 7-Scenes), yawed: nothing may assume z-up or axis-aligned rooms
+    return cached_sequence("y_down", n_frames=48)
+
+
+def _lift(seq, dilate_px: int = 0, cfg: LiftConfig | None = None):
+    import cv2
+
+    acc = FragmentAccumulator(cfg)
+    for f, inst in zip(seq.frames, seq.instance_ids):
+        for box in seq.boxes:
+            m = inst == box.instance_id
+            if m.sum() < 30:
+                continue
+            if dilate_px:
+                m = cv2.dilate(m.astype(np.uint8), np.ones((2 * dilate_px + 1,) * 2, np.uint8)).astype(bool)
+            acc.add(f.index, f.stamp_ns, box.instance_id, m, f)
+    return {fr.track_id: fr for fr in acc.finalize()}
+
+
+def _true_aabb_world(seq, box, alpha_index: int = 0):
+    c = seq.box_centres_world[box.instance_id][alpha_index]
+    half = np.asarray(box.size_xyz) / 2
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    corners_w = corners @ seq.T_world_scene[:3, :3].T + c
+    return corners_w.min(axis=0), corners_w.max(axis=0)
+
+
+# -- camera -------------------------------------------------------------------------------------
+
+def test_backproject_then_project_returns_the_pixels():
+    K = CameraIntrinsics(fx=300.0, fy=310.0, cx=80.5, cy=60.2, width=160, height=120)
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.5, 4.0, (120, 160)).astype(np.float32)
+    depth[rng.random((120, 160)) < 0.1] = 0.0
+    depth[5, 7] = np.nan
+    mask = np.zeros((120, 160), bool)
+    mask[20:90, 30:140] = True
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0, -1, 0], [0, 0, -1], [1, 0, 0]]).T  # any rotation
+    T[:3, 3] = [1.0, -2.0, 0.5]
+    for stride in (1, 3):
+        pts, uv = backproject(depth, K, mask=mask, stride=stride, return_pixels=True)
+        ok = mask & (depth > 0)
+        assert pts.dtype == np.float32 and len(pts) == ok[::stride, ::stride].sum()
+        assert np.all(ok[uv[:, 1], uv[:, 0]])
+        world = transform_points(T, pts.astype(np.float64))
+        uv2, z = project(world, T, K)
+        np.testing.assert_allclose(uv2, uv, atol=1e-3)
+        np.testing.assert_allclose(z, depth[uv[:, 1], uv[:, 0]], rtol=1e-5)
+        assert in_image(uv2, K).all()
+    assert pixel_rays(K) is pixel_rays(K)  # cached grids
+    uv_back, _ = project(np.array([[1.0, -2.0, 0.0]]), T, K)  # behind the camera
+    assert np.isnan(uv_back).all() and not in_image(uv_back, K).any()
+
+
+# -- lifting ------------------------------------------------------------------------------------
+
+def test_static_boxes_centroids_within_3cm_and_bboxes_contain_them(room):
+    frags = _lift(room)
+    for box in room.boxes:
+        if box.path_end_xyz is not None:
+            continue
+        fr = frags[box.instance_id]
+        truth = room.box_centres_world[box.instance_id][0]
+        err = np.linalg.norm(fr.centroid_xyz - truth)
+        assert err < 0.03, (box.name, err)
+        lo, hi = _true_aabb_world(room, box)
+        # the 2-98 % percentile box (widened for the cut share) of voxelised surface points: on a
+        # box yawed against the world axes the extreme corner is a sliver that percentiles cut
+        tol = 0.04
+        assert np.all(fr.bbox_min_xyz <= lo + tol) and np.all(fr.bbox_max_xyz >= hi - tol), box.name
+        assert np.all(fr.extent_xyz <= (hi - lo) + 0.05), box.name
+        assert not fr.is_dynamic and fr.trajectory_xyz is None, box.name
+        assert fr.points_xyz.dtype == np.float32 and fr.points_rgb.shape == fr.points_xyz.shape
+        # per-observation timeline
+        assert fr.num_obs == len(fr.obs_frame_index) == len(fr.obs_centroid_xyz) == len(fr.obs_pixel_area)
+        assert fr.first_frame_index == fr.obs_frame_index[0] and fr.last_frame_index == fr.obs_frame_index[-1]
+        assert np.all(np.diff(fr.obs_stamp_ns) > 0) and np.all(fr.obs_pixel_area >= 30)
+        # per-observation centroids lie on the visible surface, inside the box
+        c = fr.obs_centroid_xyz[np.isfinite(fr.obs_centroid_xyz).all(axis=1)]
+        assert np.all((c >= lo - 0.03) & (c <= hi + 0.03))
+    ids = [fr.fragment_id for fr in frags.values()]
+    assert sorted(ids) == list(range(len(ids)))
+
+
+def test_masks_bleeding_onto_the_background_are_cleaned_by_the_depth_band(room):
+    """Masks that spill onto background seen past the outline (4 px rims whose depth is more
+    than 0.4 m behind the object's back) are cleaned by the depth gap / band rules; without
+    them the centroids are pulled away."""
+    import cv2
+
+    def lift(cfg):
+        acc = FragmentAccumulator(cfg)
+        for f, inst in zip(room.frames, room.instance_ids):
+            for box in room.boxes[1:4]:
+                m = inst == box.instance_id
+                if m.sum() < 300:  # a rim larger than the object itself would win the median
+                    continue
+                rim = cv2.dilate(m.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool) & ~m
+                far = rim & (f.depth_m > f.depth_m[m].max() + 0.4)
+                acc.add(f.index, f.stamp_ns, box.instance_id, m | far, f)
+        return {fr.track_id: fr for fr in acc.finalize()}
+
+    errs_on, errs_off = [], []
+    for cfg, errs in ((LiftConfig(), errs_on), (LiftConfig(depth_band_rel=100.0, depth_band_min_m=100.0, depth_gap_m=100.0), errs_off)):
+        frags = lift(cfg)
+        for box in room.boxes[1:4]:
+            errs.append(np.linalg.norm(frags[box.instance_id].centroid_xyz - room.box_centres_world[box.instance_id][0]))
+    assert max(errs_on) < 0.03, errs_on
+    assert max(errs_off) > 0.05, errs_off  # the test has teeth
+
+
+def test_moving_box_is_dynamic_with_a_trajectory(room):
+    frags = _lift(room)
+    mover = next(b for b in room.boxes if b.path_end_xyz is not None)
+    fr = frags[mover.instance_id]
+    assert fr.is_dynamic and fr.displacement_m > 1.0
+    assert fr.trajectory_xyz is not None and fr.trajectory_stamp_ns is not None
+    assert fr.trajectory_xyz.shape == (len(fr.trajectory_stamp_ns), 3) and len(fr.trajectory_stamp_ns) >= 8
+    truth = room.box_centres_world[mover.instance_id]  # per frame; frame k has stamp k * 0.1 s
+    idx = (fr.trajectory_stamp_ns // 100_000_000).astype(int)
+    err = np.linalg.norm(fr.trajectory_xyz - truth[idx], axis=1)
+    assert np.median(err) < 0.15  # a visible-surface median of a 25 cm box
+    # its geometry is that of the last position
+    assert np.linalg.norm(fr.centroid_xyz - truth[fr.last_frame_index]) < 0.15
+    assert np.all(fr.extent_xyz < 0.6)
+
+
+def test_short_tracks_are_not_fragments(room):
+    acc = FragmentAccumulator()
+    seen = [(f, inst == 2) for f, inst in zip(room.frames, room.instance_ids) if (inst == 2).sum() >= 30]
+    for f, m in seen[:5]:
+        acc.add(f.index, f.stamp_ns, 77, m, f)
+    for f, m in seen[:9]:
+        acc.add(f.index, f.stamp_ns, 78, m, f)
+    assert [fr.track_id for fr in acc.finalize(min_obs=8)] == [78]
+    assert acc.track_ids == []
+
+
+def test_observations_without_depth_count_but_give_no_centroid(room):
+    f0 = room.frames[0]
+    empty = RGBDFrame(f0.index, f0.stamp_ns, f0.T_world_cam, f0.intrinsics, f0.rgb,
+                      np.zeros_like(f0.depth_m))
+    acc = FragmentAccumulator()
+    mask = room.instance_ids[0] == 1
+    obs = acc.add(0, 0, 5, mask, empty)
+    assert np.isnan(obs.centroid_xyz).all() and obs.pixel_area == mask.sum() and obs.num_valid_px == 0
+    for k in range(1, 9):
+        acc.add(k, k, 5, mask, f0 if k > 4 else empty)
+    (fr,) = acc.finalize()
+    assert fr.num_obs == 9 and np.isnan(fr.obs_centroid_xyz[:5]).all() and np.isfinite(fr.centroid_xyz).all()
+    # a track that never had depth is dropped
+    for k in range(9):
+        acc.add(k, k, 6, mask, empty)
+    assert acc.finalize() == []
+
+
+def test_finalize_by_track_continues_fragment_ids(room):
+    acc = FragmentAccumulator(LiftConfig(min_obs=2))
+    f = room.frames[0]
+    for tid in (1, 3):
+        m = room.instance_ids[0] == tid
+        acc.add(0, 0, tid, m, f)
+        acc.add(1, 1, tid, m, f)
+    first = acc.finalize(track_ids=[3])
+    rest = acc.finalize()
+    assert [fr.fragment_id for fr in first + rest] == [0, 1] and [fr.track_id for fr in first + rest] == [3, 1]
+
+
+def test_fragment_points_are_capped():
+    K = CameraIntrinsics(fx=200.0, fy=200.0, cx=79.5, cy=59.5, width=160, height=120)
+    depth = np.full((120, 160), 1.0, np.float32)
+    rgb = np.zeros((120, 160, 3), np.uint8)
+    acc = FragmentAccumulator(LiftConfig(voxel_size_m=0.002, max_points_per_fragment=500, min_obs=1))
+    mask = np.ones((120, 160), bool)
+    for k in range(6):
+        T = np.eye(4)
+        T[0, 3] = 0.3 * k  # a wall slid sideways: many distinct voxels
+        acc.add(k, k, 1, mask, RGBDFrame(k, k, T, K, rgb, depth))
+    (fr,) = acc.finalize()
+    assert fr.num_points == 500

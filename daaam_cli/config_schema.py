@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from daaam_cli.configuration import doc
+from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.ingest.config import IngestConfig
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.query.config import QueryConfig
@@ -20,6 +21,8 @@ class DaaamConfig:
     ingest: IngestConfig = field(default_factory=IngestConfig, metadata=doc("Reading recordings."))
     map: MapConfig = field(default_factory=MapConfig, metadata=doc(
         "Fragments, tracking, 3D lifting, background volume, places (`daaam map`)."))
+    describe: DescribeConfig = field(default_factory=DescribeConfig, metadata=doc(
+        "Frame selection, localized captioning, embeddings, place descriptions (`daaam describe`)."))
     query: QueryConfig = field(default_factory=QueryConfig, metadata=doc(
         "The tool-calling query agent and its LLM endpoint."))
     sim: SimConfig = field(default_factory=SimConfig, metadata=doc(

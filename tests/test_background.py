@@ -12,7 +12,7 @@ from daaam_cli.mapping.background import BackgroundConfig, BackgroundVolume
 
 def _integrate(seq, exclude: bool) -> BackgroundVolume:
     vol = BackgroundVolume(BackgroundConfig(depth_max_m=6.0))
-    for f, inst in zip(seq.frames, seq.instance_ids):
+    for f, inst in zip(seq.frames, seq.instance_ids, strict=True):
         assert vol.integrate(f, inst > 0 if exclude else None)
     return vol
 

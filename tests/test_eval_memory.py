@@ -112,6 +112,10 @@ def test_bad_ground_truth(daaam, tmp_path):
     assert rc == 2 and "objects[0] (id 3)" in err and len(err.strip().splitlines()) == 1
     rc, _, err = daaam("eval", "memory", run, "--ground-truth", tmp_path / "none.json")
     assert rc == 2 and "does not exist" in err
+    # features of a text model this daaam cannot run: everything but retrieval is measured
+    rc, out, err = daaam("eval", "memory", run, "--ground-truth", _gt(tmp_path / "gt.json"), "--json")
+    assert rc == 0 and "retrieval was not measured" in err and "'keywords'" in err
+    assert json.loads(out)["metrics"]["retrieval_top1"] is None and json.loads(out)["metrics"]["recall"] == 0.8
 
 
 def test_mentions():

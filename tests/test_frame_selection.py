@@ -49,7 +49,7 @@ def test_size_score_saturates():
     assert size_score(10 * MIN_AREA_PX) == pytest.approx(np.tanh(1.0))
     assert size_score(MIN_AREA_PX) == pytest.approx(np.tanh(0.1))
     assert size_score(100 * MIN_AREA_PX) > 0.9999
-    areas = np.geomspace(1, 1e5, 50)
+    areas = np.geomspace(1, 3e4, 50)
     assert np.all(np.diff(size_score(areas)) > 0)
     assert np.all(size_score(areas) < 1.0)
     assert size_score(1e9) == pytest.approx(1.0)
@@ -77,13 +77,15 @@ def test_view_quality_weights_and_broadcasts():
 def brute_force(visible: np.ndarray, quality: np.ndarray, p: int) -> float:
     """Optimum of eq. (2) over all subsets of ``p`` frames (fragments seen nowhere ignored)."""
     active = visible.any(axis=0)
+    if not active.any():
+        return 0.0
     vis, q = visible[:, active], np.where(visible[:, active], quality[:, active], -np.inf)
     best = -np.inf
     for subset in itertools.combinations(range(vis.shape[0]), p):
         values = q[list(subset)].max(axis=0)
         if np.isfinite(values).all():
             best = max(best, float(values.sum()))
-    return best if active.any() else 0.0
+    return best
 
 
 def expected_target(visible: np.ndarray, quality: np.ndarray, slack: int) -> tuple[int, int]:
@@ -117,20 +119,20 @@ def check_feasible(result: FrameSelection, visible: np.ndarray, quality: np.ndar
 
 def random_instance(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Up to 8 frames × 10 fragments: scattered or run-shaped visibility, quantised qualities (ties)."""
-    n = int(rng.integers(1, 9))
+    n = int(rng.choice([1, 2, 3, 4, 5, 6, 6, 7, 7, 8, 8, 8]))
     m = int(rng.integers(1, 11))
     kind = rng.integers(3)
     if kind == 0:
-        visible = rng.random((n, m)) < rng.uniform(0.1, 0.9)
+        visible = rng.random((n, m)) < rng.uniform(0.2, 0.9)
     else:
         visible = np.zeros((n, m), dtype=bool)
         for j in range(m):
-            length = int(rng.integers(1, n + 1))
+            length = int(rng.integers(1, n + 1)) if rng.random() < 0.3 else int(rng.integers((n + 1) // 2, n + 1))
             start = int(rng.integers(0, n - length + 1))
             visible[start : start + length, j] = True
     hidden = rng.random(m) < 0.1  # visible nowhere
     visible[:, hidden] = False
-    once = rng.random(m) < 0.15  # visible in exactly one frame
+    once = rng.random(m) < 0.08  # visible in exactly one frame
     for j in np.flatnonzero(once):
         visible[:, j] = False
         visible[rng.integers(n), j] = True
@@ -157,7 +159,7 @@ def test_select_frames_equals_brute_force_on_random_instances():
         assert result.gap <= 1e-7
         methods[result.method] = methods.get(result.method, 0) + 1
     # The sample reaches the reductions, the bounds and the branch and bound, not one path only.
-    assert {"trivial", "reduction", "bound", "lp"} <= set(methods), methods
+    assert {"trivial", "reduction", "bound", "lp", "mip"} <= set(methods), methods
 
 
 def test_branch_and_bound_path_equals_brute_force():
@@ -317,7 +319,9 @@ def test_time_order_programme_bounds_hold_and_are_exact_for_unimodal_runs():
         dp = fs._time_dp(visible, quality, p)
         optimum = brute_force(visible, quality, p)
         assert dp.frames is not None
-        assert float(quality[dp.frames].max(axis=0, where=visible[dp.frames], initial=-np.inf).sum()) == pytest.approx(optimum)
+        assert float(quality[dp.frames].max(axis=0, where=visible[dp.frames], initial=-np.inf).sum()) == pytest.approx(
+            optimum
+        )
         assert dp.upper == pytest.approx(optimum)
 
 

@@ -21,7 +21,7 @@ def _lift(seq, dilate_px: int = 0, cfg: LiftConfig | None = None):
     import cv2
 
     acc = FragmentAccumulator(cfg)
-    for f, inst in zip(seq.frames, seq.instance_ids):
+    for f, inst in zip(seq.frames, seq.instance_ids, strict=True):
         for box in seq.boxes:
             m = inst == box.instance_id
             if m.sum() < 30:
@@ -106,7 +106,7 @@ def test_masks_bleeding_onto_the_background_are_cleaned_by_the_depth_band(room):
 
     def lift(cfg):
         acc = FragmentAccumulator(cfg)
-        for f, inst in zip(room.frames, room.instance_ids):
+        for f, inst in zip(room.frames, room.instance_ids, strict=True):
             for box in room.boxes[1:4]:
                 m = inst == box.instance_id
                 if m.sum() < 300:  # a rim larger than the object itself would win the median
@@ -143,7 +143,7 @@ def test_moving_box_is_dynamic_with_a_trajectory(room):
 
 def test_short_tracks_are_not_fragments(room):
     acc = FragmentAccumulator()
-    seen = [(f, inst == 2) for f, inst in zip(room.frames, room.instance_ids) if (inst == 2).sum() >= 30]
+    seen = [(f, inst == 2) for f, inst in zip(room.frames, room.instance_ids, strict=True) if (inst == 2).sum() >= 30]
     for f, m in seen[:5]:
         acc.add(f.index, f.stamp_ns, 77, m, f)
     for f, m in seen[:9]:

@@ -14,7 +14,7 @@ import networkx as nx
 import numpy as np
 import pytest
 from conftest import shared_data
-from synth_room import ROOM_HALF_XY, WALL_THICKNESS, cached_sequence
+from synth_room import ROOM_HALF_XY, cached_sequence
 
 from daaam_cli.mapping.background import BackgroundConfig, BackgroundVolume
 from daaam_cli.mapping.lift import FragmentAccumulator
@@ -34,7 +34,7 @@ def _map_room(kind: str):
     seq = cached_sequence(kind, n_frames=48)
     acc = FragmentAccumulator()
     vol = BackgroundVolume(BackgroundConfig(depth_max_m=6.0))
-    for f, inst in zip(seq.frames, seq.instance_ids):
+    for f, inst in zip(seq.frames, seq.instance_ids, strict=True):
         for box in seq.boxes:
             m = inst == box.instance_id
             if m.sum() >= 30:
@@ -194,7 +194,7 @@ def _brute_largest(free: np.ndarray, min_cells: int) -> int:
 
 def test_largest_rectangle_matches_brute_force():
     rng = np.random.default_rng(1)
-    for trial in range(25):
+    for _trial in range(25):
         free = rng.random((9, 11)) < 0.8
         for min_cells in (1, 2, 3):
             r = largest_rectangle(free, min_cells)

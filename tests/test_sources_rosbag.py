@@ -160,6 +160,17 @@ def test_dropped_frames_are_counted(daaam, scene, tmp_path: Path) -> None:  # no
     assert summary["dropped_no_pose"] == 3 and summary["dropped_no_pair"] == 0
 
 
+def test_max_frames_stops_the_reader_thread(daaam, scene, tmp_path: Path) -> None:  # noqa: ANN001
+    import threading
+
+    bag = bf.write_bag(tmp_path / "rec.mcap", scene, bf.BagSpec(storage="mcap_file"))
+    before = threading.active_count()
+    rc, _, err = daaam("ingest", bag.path, "--out", tmp_path / "run", "--max-frames", "3")
+    assert rc == 0, err
+    assert frames_info(tmp_path / "run" / layout.FRAMES).num_frames == 3
+    assert threading.active_count() == before
+
+
 def test_ambiguous_colour_topics_ask_for_the_flag(daaam, scene, tmp_path: Path) -> None:  # noqa: ANN001
     bag = bf.write_bag(tmp_path / "rec.bag", scene, bf.BagSpec(second_rgb_topic="/camera2/color/image_raw"))
     rc, _, err = daaam("ingest", bag.path, "--out", tmp_path / "run")
@@ -199,6 +210,34 @@ def test_stream_pairer_matches_pair_stamps_in_any_bag_order() -> None:
     assert sum(kind == "drop_b" for kind, *_ in events) == len(depth) - len(expected)
     stamps = [s for *_, s in events if _[0] != "drop_b"]
     assert stamps == sorted(stamps)
+
+
+@pytest.mark.parametrize("storage", ["ros1", "sqlite3", "mcap_file"])
+def test_fast_image_parser_agrees_with_rosbags(scene, tmp_path: Path, storage: str) -> None:  # noqa: ANN001
+    from rosbags.highlevel import AnyReader
+
+    from daaam_cli.sources.rosbag import parse_image_message
+
+    frames = bf.load_7scenes(2, start=100)
+    for rgb in ("jpeg", "bgr8"):
+        bag = bf.write_bag(tmp_path / bf.bag_name(storage, rgb), frames,
+                           bf.BagSpec(storage=storage, rgb=rgb, instance=True, row_padding=3))
+        with AnyReader([bag.path]) as reader:
+            conns = [c for c in reader.connections if c.msgtype.endswith("Image")]
+            assert len(conns) == 3
+            for conn, _, raw in reader.messages(connections=conns):
+                fast = parse_image_message(raw, conn.msgtype, storage == "ros1")
+                ref = reader.deserialize(raw, conn.msgtype)
+                assert fast is not None
+                assert (fast.header.stamp.sec, fast.header.stamp.nanosec, fast.header.frame_id) == (
+                    ref.header.stamp.sec, ref.header.stamp.nanosec, ref.header.frame_id)
+                if conn.msgtype.endswith("CompressedImage"):
+                    assert fast.format == ref.format
+                else:
+                    assert (fast.height, fast.width, fast.encoding, fast.is_bigendian, fast.step) == (
+                        ref.height, ref.width, ref.encoding, ref.is_bigendian, ref.step)
+                np.testing.assert_array_equal(fast.data, ref.data)
+                assert parse_image_message(raw[: len(raw) // 2], conn.msgtype, storage == "ros1") is None
 
 
 # -- bad input ------------------------------------------------------------------------------

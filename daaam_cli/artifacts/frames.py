@@ -276,3 +276,36 @@ def read_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
     stamps = table.column("stamp_ns").to_numpy()
     T = np.asarray(table.column("T_world_cam").combine_chunks().flatten().to_numpy(), dtype=np.float64)
     return stamps, T.reshape(-1, 4, 4)
+
+
+class FrameReader:
+    """Random access to single frames of ``frames.parquet`` (caches one row group)."""
+
+    def __init__(self, path: Path):
+        import pyarrow.parquet as pq
+
+        from daaam_cli.artifacts.parquet_io import check_header
+
+        check_header(path, FORMAT, MAJOR)
+        self.path = Path(path)
+        self._pf = pq.ParquetFile(path)
+        sizes = [self._pf.metadata.row_group(k).num_rows for k in range(self._pf.num_row_groups)]
+        self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        self._cached: tuple[int, dict[str, list[Any]]] | None = None
+        self.num_frames = int(self._starts[-1])
+
+    def get(self, frame_index: int) -> RGBDFrame:
+        if not 0 <= frame_index < self.num_frames:
+            raise ArtifactError(f"frame {frame_index} is not in '{self.path}' ({self.num_frames} frames)")
+        group = int(np.searchsorted(self._starts, frame_index, side="right") - 1)
+        if self._cached is None or self._cached[0] != group:
+            self._cached = (group, self._pf.read_row_group(group).to_pydict())
+        rows = self._cached[1]
+        i = frame_index - int(self._starts[group])
+        w, h = rows["width"][i], rows["height"][i]
+        intr = CameraIntrinsics(rows["fx"][i], rows["fy"][i], rows["cx"][i], rows["cy"][i], w, h,
+                                tuple(rows["distortion"][i] or ()))
+        T = np.asarray(rows["T_world_cam"][i], dtype=np.float64).reshape(4, 4)
+        rgb = decode_rgb(rows["rgb_encoding"][i], rows["rgb_bytes"][i], w, h)
+        depth = decode_depth(rows["depth_encoding"][i], rows["depth_bytes"][i], rows["depth_unit_m"][i], w, h)
+        return RGBDFrame(rows["frame_index"][i], int(rows["stamp_ns"][i]), T, intr, rgb, depth, {})

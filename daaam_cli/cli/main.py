@@ -114,9 +114,22 @@ def map_(
 
 @app.command(rich_help_panel=PIPELINE)
 @command
-def describe(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
+def describe(
+    run: Annotated[Path, typer.Argument(help="Run directory (after map).")],
+    describer: Annotated[Optional[str], typer.Option(
+        "--describer", help="attributes (default), dam, hf or openai.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
     """Frame selection per window, batched localized captioning, embeddings."""
-    _not_built("describe")
+    from daaam_cli.cli.summaries import print_describe_summary
+    from daaam_cli.describe.stage import run_describe
+
+    cfg = opts.load_config_for(run)
+    if describer is not None:
+        cfg.describe.describer.backend = describer
+    outcome = run_describe(Path(run), cfg, force=opts.force)
+    print_describe_summary(outcome, Path(run))
 
 
 @app.command(rich_help_panel=PIPELINE)
@@ -483,15 +496,20 @@ def eval_memory(
     from daaam_cli.artifacts.scene_graph_io import load_scene_graph, scene_graph_path
     from daaam_cli.cli.console import console
     from daaam_cli.cli.query_views import print_memory_metrics, run_dir_of
+    from daaam_cli.errors import InputError
     from daaam_cli.evaluate.memory import evaluate_memory, load_ground_truth
     from daaam_cli.query.embedding import query_embedder
 
     graph = load_scene_graph(Path(run))
     cfg = opts.load_config_for(run_dir_of(Path(run)))
     gt = load_ground_truth(ground_truth)
-    has_features = any(o.feature is not None for o in graph.objects)
-    doc = evaluate_memory(graph, gt, query_embedder(graph, cfg) if has_features else None,
-                          match_radius_m=match_radius, min_visible_s=min_visible)
+    embed, skipped = None, "the scene graph has no object features"
+    if any(o.feature is not None for o in graph.objects):
+        try:
+            embed = query_embedder(graph, cfg)
+        except InputError as exc:  # e.g. features of a text model this daaam cannot run
+            skipped = str(exc)
+    doc = evaluate_memory(graph, gt, embed, match_radius_m=match_radius, min_visible_s=min_visible)
     doc = {**doc, "producer": f"daaam {__version__}",
            "inputs": {"scene_graph": str(scene_graph_path(Path(run))), "ground_truth": str(ground_truth)}}
     if out_file is None:
@@ -501,8 +519,8 @@ def eval_memory(
         typer.echo(json.dumps(doc, indent=2))
     else:
         print_memory_metrics(doc)
-    if not has_features:
-        console.print("the scene graph has no object features: retrieval was not measured")
+    if embed is None:
+        console.print(f"retrieval was not measured: {skipped}")
     console.print(f"metrics written to {out_file}")
 
 

@@ -63,3 +63,29 @@ def print_map_summary(outcome: StageOutcome, run: Path) -> None:
     if not outcome.skipped:
         table.add_row("time", f"{outcome.seconds:.1f} s")
     console.print(table)
+
+
+def print_describe_summary(outcome: StageOutcome, run: Path) -> None:
+    from rich.table import Table
+
+    from daaam_cli.cli.console import out as console
+
+    s = outcome.result
+    if outcome.skipped:
+        console.print(f"describe: up to date in {run} (use --force to rerun)")
+    table = Table(title=f"describe → {run / 'describe'}", show_header=False)
+    table.add_row("windows", str(s.get("windows")))
+    table.add_row("frames selected", f"{s.get('selected_frames')} of {s.get('frames_with_observations')} "
+                  "frames with fragments")
+    sel = s.get("selection") or {}
+    table.add_row("selection", f"{sel.get('median_time_ms')} ms median per window, max gap {sel.get('max_gap'):.2g}, "
+                  f"{', '.join(sel.get('statuses', []))}")
+    table.add_row("descriptions", f"{s.get('descriptions')} for {s.get('fragments_described')} of "
+                  f"{s.get('fragments')} fragments ({s.get('describer')})")
+    table.add_row("places", f"{s.get('places_described')} of {s.get('places')} described")
+    fm = s.get("feature_models") or {}
+    table.add_row("features", f"{fm.get('text_model')} ({fm.get('text_dim')}-d)"
+                  + (f" + {fm.get('image_model')} ({fm.get('image_dim')}-d)" if fm.get("image_dim") else ""))
+    if not outcome.skipped:
+        table.add_row("time", f"{outcome.seconds:.1f} s")
+    console.print(table)

@@ -47,7 +47,9 @@ and as the benchmark baseline.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -76,6 +78,8 @@ class ReductionStats:
     """Candidate frames left in the core problem."""
     n_core_fragments: int = 0
     """Fragment columns left in the core problem (after merging identical ones)."""
+    n_bounded_out_frames: int = 0
+    """Core frames ruled out before the LP by the time-order programme's bound."""
 
 
 @dataclass(frozen=True)
@@ -160,8 +164,15 @@ def select_frames(
     assignment = np.full(n_frags, -1, dtype=np.int64)
     if not active.any():
         return FrameSelection(
-            frames=np.zeros(0, dtype=np.int64), assignment=assignment, objective=0.0, k_star=0,
-            n_target=0, status="trivial", gap=0.0, bound=0.0, method="trivial",
+            frames=np.zeros(0, dtype=np.int64),
+            assignment=assignment,
+            objective=0.0,
+            k_star=0,
+            n_target=0,
+            status="trivial",
+            gap=0.0,
+            bound=0.0,
+            method="trivial",
             time_s=time.perf_counter() - t_start,
         )
     frag_idx = np.flatnonzero(active)
@@ -182,9 +193,17 @@ def select_frames(
         certified = max(min(bound, trivial_bound), objective)
         gap = (certified - objective) / max(abs(objective), 1e-12)
         return FrameSelection(
-            frames=chosen, assignment=assignment, objective=objective, k_star=k_star, n_target=p,
-            status=status, gap=float(max(gap, 0.0)), bound=float(certified), method=method,
-            time_s=time.perf_counter() - t_start, **extra,
+            frames=chosen,
+            assignment=assignment,
+            objective=objective,
+            k_star=k_star,
+            n_target=p,
+            status=status,
+            gap=float(max(gap, 0.0)),
+            bound=float(certified),
+            method=method,
+            time_s=time.perf_counter() - t_start,
+            **extra,
         )
 
     if p >= useful.size:
@@ -307,9 +326,16 @@ class _Core:
     def subset(self, rows: np.ndarray) -> _Core:
         """The same problem restricted to the rows in the boolean mask ``rows``."""
         return _Core(
-            frames=self.frames[rows], M=self.M[rows], base=self.base, weight=self.weight,
-            linear=self.linear[rows], forced=self.forced, p=self.p, const=self.const,
-            n_dominated=self.n_dominated, dominator=self.dominator,
+            frames=self.frames[rows],
+            M=self.M[rows],
+            base=self.base,
+            weight=self.weight,
+            linear=self.linear[rows],
+            forced=self.forced,
+            p=self.p,
+            const=self.const,
+            n_dominated=self.n_dominated,
+            dominator=self.dominator,
         )
 
     def best_bound(self) -> float:
@@ -383,8 +409,16 @@ def _reduce(vis: np.ndarray, q: np.ndarray, p: int) -> _Core:
             M, base = M[:, first], base[first]
             weight = np.bincount(group).astype(np.float64)
     return _Core(
-        frames=rows, M=M, base=base, weight=weight, linear=linear, forced=np.flatnonzero(forced),
-        p=p - int(forced.sum()), const=const, n_dominated=n_dominated, dominator=dominator,
+        frames=rows,
+        M=M,
+        base=base,
+        weight=weight,
+        linear=linear,
+        forced=np.flatnonzero(forced),
+        p=p - int(forced.sum()),
+        const=const,
+        n_dominated=n_dominated,
+        dominator=dominator,
     )
 
 
@@ -640,7 +674,13 @@ class _FacilityModel:
         return x, lam
 
     def solve_mip(
-        self, start: np.ndarray, fixed0: np.ndarray, fixed1: np.ndarray, threads: int, time_limit_s: float, mip_rel_gap: float
+        self,
+        start: np.ndarray,
+        fixed0: np.ndarray,
+        fixed1: np.ndarray,
+        threads: int,
+        time_limit_s: float,
+        mip_rel_gap: float,
     ) -> tuple[np.ndarray | None, float, bool, int]:
         """Branch and bound: (selection or None, dual bound, proved optimal, nodes)."""
         import highspy
@@ -698,17 +738,27 @@ def _floors(core: _Core, sel: np.ndarray) -> np.ndarray:
 
 
 def _solve_highs(
-    vis: np.ndarray, q: np.ndarray, cover: list[int], p: int, time_limit_s: float, mip_rel_gap: float,
-    threads: int, t_start: float, finish: Callable[..., FrameSelection],
+    vis: np.ndarray,
+    q: np.ndarray,
+    cover: list[int],
+    p: int,
+    time_limit_s: float,
+    mip_rel_gap: float,
+    threads: int,
+    t_start: float,
+    finish: Callable[..., FrameSelection],
 ) -> FrameSelection:
     core = _reduce(vis, q, p)
     stats = ReductionStats(
-        n_forced_frames=int(core.forced.size), n_dominated_frames=core.n_dominated,
-        n_core_frames=int(core.frames.size), n_core_fragments=int(core.M.shape[1]),
+        n_forced_frames=int(core.forced.size),
+        n_dominated_frames=core.n_dominated,
+        n_core_frames=int(core.frames.size),
+        n_core_fragments=int(core.M.shape[1]),
     )
     if core.p <= 0 or core.frames.size <= core.p:  # nothing left to choose
         chosen = core.forced if core.p <= 0 else np.concatenate([core.forced, core.frames])
-        return finish(_pad(vis, q, chosen, p), "optimal", np.inf, "reduction", reduction=stats)
+        # Every remaining frame is selected, so the selection is optimal: its bound is itself.
+        return finish(_pad(vis, q, chosen, p), "optimal", -np.inf, "reduction", reduction=stats)
 
     def good_enough(value: float, bound: float) -> bool:
         return bound - value <= mip_rel_gap * max(abs(value), 1e-12) + 1e-9
@@ -738,6 +788,7 @@ def _solve_highs(
     pruned = float(row_bound[drop].max(initial=-np.inf))
     sub = core.subset(~drop)
     sel = sel[~drop]
+    info["reduction"] = dataclasses.replace(stats, n_bounded_out_frames=int(drop.sum()))
 
     def frames_of(rows: np.ndarray) -> np.ndarray:
         return np.concatenate([core.forced, sub.frames[rows]])
@@ -785,8 +836,14 @@ def _solve_highs(
 
 
 def _solve_cvxpy(
-    vis: np.ndarray, q: np.ndarray, cover: list[int], p: int, time_limit_s: float, mip_rel_gap: float,
-    t_start: float, finish: Callable[..., FrameSelection],
+    vis: np.ndarray,
+    q: np.ndarray,
+    cover: list[int],
+    p: int,
+    time_limit_s: float,
+    mip_rel_gap: float,
+    t_start: float,
+    finish: Callable[..., FrameSelection],
 ) -> FrameSelection:
     """The authors' plain model of eq. (2), every (frame, fragment) pair a boolean."""
     import cvxpy as cp
@@ -804,7 +861,9 @@ def _solve_cvxpy(
     remaining = max(time_limit_s - (time.perf_counter() - t_start), 1e-3)
     t_solve = time.perf_counter()
     try:
-        problem.solve(solver=cp.HIGHS, time_limit=remaining, threads=1, mip_rel_gap=mip_rel_gap)
+        with warnings.catch_warnings():  # "solution may be inaccurate" on a time limit: reported via status
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.HIGHS, time_limit=remaining, threads=1, mip_rel_gap=mip_rel_gap)
     except cp.error.SolverError:
         pass
     solve_time = time.perf_counter() - t_solve
@@ -821,4 +880,6 @@ def _solve_cvxpy(
         frames = _pad(vis, q, cover, p)
         optimal = False
     nodes = int(getattr(stats, "mip_node_count", 0) or 0)
-    return finish(frames, "optimal" if optimal else "time_limit", bound, "cvxpy", solve_time_s=solve_time, mip_nodes=nodes)
+    return finish(
+        frames, "optimal" if optimal else "time_limit", bound, "cvxpy", solve_time_s=solve_time, mip_nodes=nodes
+    )

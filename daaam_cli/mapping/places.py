@@ -7,7 +7,10 @@ Steps, all in the world frame with the up direction explicit (never assumed to b
    surface points whose normals agree with the cameras' mean up vector, −mean of the camera
    y axes since OpenCV y points down). The floor is the lowest large plane perpendicular to
    up below the cameras: the lowest strong peak of the height histogram of up-facing surface
-   points. ``floor_height_m`` is signed: floor points satisfy ``p · up_world = floor_height_m``.
+   points. The floor plane is then refitted (RANSAC, normal within a few degrees of that up)
+   and heights are measured along its normal: on 7-Scenes the floor is tilted 1.8° against
+   the recorded gravity, 9 cm over the kitchen, nearly the step height.
+   ``floor_height_m`` is signed: floor points satisfy ``p · up_world = floor_height_m``.
 2. **Traversability field.** A gravity-aligned 2D grid (axes ``axis_a_world``,
    ``axis_b_world`` ⟂ up; aligned with the dominant wall direction when walls are seen).
    Floor cells hold up-facing surface within ``step_height_m`` of the floor; obstacle cells
@@ -37,6 +40,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -174,7 +178,8 @@ class PlacesResult:
     note: str = ""
     timings_ms: dict[str, float] = field(default_factory=dict)
 
-    def to_networkx(self):  # -> networkx.Graph
+    def to_networkx(self) -> Any:
+        """The places graph as a ``networkx.Graph`` (nodes: place ids; edge attr ``overlap_m``)."""
         import networkx as nx
 
         g = nx.Graph()
@@ -359,7 +364,7 @@ def _rasterise_path(ab: np.ndarray, origin: np.ndarray, cell: float, shape: tupl
     if ab.shape[0] == 0:
         return out
     samples = [ab[:1]]
-    for p, q in zip(ab[:-1], ab[1:]):
+    for p, q in zip(ab[:-1], ab[1:], strict=True):
         d = float(np.linalg.norm(q - p))
         if d > max_jump_m:
             samples.append(q[None])
@@ -465,29 +470,34 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
 
 # -- 3. tessellation ----------------------------------------------------------------------------
 
-def largest_rectangle(free: np.ndarray, min_cells: int = 1) -> tuple[int, int, int, int] | None:
+def _run_lengths(ok: np.ndarray, axis: int) -> np.ndarray:
+    """Consecutive True cells ending at each cell along ``axis`` (0 where False)."""
+    n = ok.shape[axis]
+    shape = [1, 1]
+    shape[axis] = n
+    idx = np.broadcast_to(np.arange(1, n + 1, dtype=np.int32).reshape(shape), ok.shape)
+    last_false = np.maximum.accumulate(np.where(ok, 0, idx), axis=axis)
+    return idx - last_false
+
+
+def largest_rectangle(free: np.ndarray, min_cells: int = 1, max_height: int | None = None
+                      ) -> tuple[int, int, int, int] | None:
     """Largest-area all-True axis-aligned rectangle of ``free`` (2D bool) whose sides are both
-    ≥ ``min_cells`` → (i0, j0, i1, j1) inclusive, or None. Ties: the first in row-major order
-    of the bottom-right corner, smallest height first."""
+    ≥ ``min_cells`` → (i0, j0, i1, j1) inclusive, or None. ``max_height`` bounds the side along
+    the first axis (bounds the cost on large grids). Ties: smallest height first, then the
+    first bottom-right corner in row-major order. Cost O(heights × cells), vectorised."""
     free = np.asarray(free, dtype=bool)
     if not free.any():
         return None
-    H, W = free.shape
-    # run[i, j]: consecutive True cells ending at (i, j) going down the first axis
-    run = np.zeros((H, W), dtype=np.int32)
-    run[0] = free[0]
-    for i in range(1, H):
-        run[i] = np.where(free[i], run[i - 1] + 1, 0)
-    max_k = int(run.max())
+    run = _run_lengths(free, 0)  # consecutive True cells ending at (i, j) down the first axis
+    max_k = int(run.max()) if max_height is None else min(int(run.max()), int(max_height))
     best_area, best = 0, None
-    cols = np.arange(1, W + 1, dtype=np.int32)
+    W = free.shape[1]
     for k in range(max(1, min_cells), max_k + 1):
         ok = run >= k
         if not ok.any():
             break
-        c = np.broadcast_to(cols, (H, W))
-        last_false = np.maximum.accumulate(np.where(ok, 0, c), axis=1)
-        width = c - last_false  # consecutive ok cells ending at (i, j) along the second axis
+        width = _run_lengths(ok, 1)  # consecutive ok cells ending at (i, j) along the second axis
         width = np.where(width >= min_cells, width, 0)
         flat = int(np.argmax(width))
         w = int(width.reshape(-1)[flat])
@@ -500,7 +510,7 @@ def largest_rectangle(free: np.ndarray, min_cells: int = 1) -> tuple[int, int, i
 def _split_lengths(n: int, max_cells: int) -> list[int]:
     parts = max(1, math.ceil(n / max_cells))
     edges = np.round(np.linspace(0, n, parts + 1)).astype(int)
-    return [int(b - a) for a, b in zip(edges[:-1], edges[1:])]
+    return [int(b - a) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 
 
 def tessellate(traversable: np.ndarray, min_cells: int, max_cells: int) -> list[tuple[int, int, int, int]]:
@@ -509,7 +519,7 @@ def tessellate(traversable: np.ndarray, min_cells: int, max_cells: int) -> list[
     free = np.asarray(traversable, dtype=bool).copy()
     rects: list[tuple[int, int, int, int]] = []
     while True:
-        r = largest_rectangle(free, min_cells)
+        r = largest_rectangle(free, min_cells, max_height=4 * max_cells)
         if r is None:
             break
         i0, j0, i1, j1 = r

@@ -218,6 +218,25 @@ class _TourBuilder:
             self.drive_to(p)
 
 
+def first_round(scene: Scene) -> list[int]:
+    """Every room once from room 0, stepping through doors where possible (2x2 grid: around the loop)."""
+    adjacent: dict[int, set[int]] = {i: set() for i in range(len(scene.rooms))}
+    for d in scene.doors:
+        adjacent[d.rooms[0]].add(d.rooms[1])
+        adjacent[d.rooms[1]].add(d.rooms[0])
+    order = [0]
+    while len(order) < len(scene.rooms):
+        here = order[-1]
+        nxt = sorted(adjacent[here] - set(order))
+        if not nxt:  # dead end: the nearest room not yet visited
+            cx, cy = scene.rooms[here].center_xy
+            rest = [i for i in range(len(scene.rooms)) if i not in order]
+            nxt = sorted(rest, key=lambda i: (math.hypot(scene.rooms[i].center_xy[0] - cx,
+                                                         scene.rooms[i].center_xy[1] - cy), i))
+        order.append(nxt[0])
+    return order
+
+
 def plan_tour(scene: Scene, planner: Planner, duration_s: float, speed: float, turn_rate_rad: float,
               spin_rad: float, rng: np.random.Generator) -> Tour:
     """Start in the first room, visit every room in order, come back to the first, then random rooms.
@@ -227,7 +246,7 @@ def plan_tour(scene: Scene, planner: Planner, duration_s: float, speed: float, t
     """
     n = len(scene.rooms)
     views = [room_viewpoint(planner, r) for r in scene.rooms]
-    order = list(range(n)) + [0]
+    order = first_round(scene) + [0]
     tb = _TourBuilder(speed, turn_rate_rad, views[0], float(rng.uniform(-math.pi, math.pi)))
     visits: list[tuple[int, float, float]] = []
     spin_sign = 1.0

@@ -2,13 +2,15 @@
 
 Two passes keep memory bounded:
 
-1. the small topics: ``/tf``, ``/tf_static``, pose topics (``nav_msgs/Odometry``,
-   ``geometry_msgs/PoseStamped`` / ``PoseWithCovarianceStamped`` / ``TransformStamped``) and
-   ``sensor_msgs/CameraInfo`` are read whole into a :class:`~daaam_cli.sources.tf_tree.TfTree`;
-   each image topic is peeked at (first message) for its encoding and frame;
-2. :meth:`RosbagSource.frames` streams the image messages once, pairs colour with depth by
-   header stamp (:class:`StreamPairer`, the streaming form of
-   :func:`~daaam_cli.ingest.sync.pair_stamps`) and looks the camera pose up in the tree.
+1. the small topics: ``/tf``, ``/tf_static`` and pose topics (``nav_msgs/Odometry``,
+   ``geometry_msgs/PoseStamped`` / ``PoseWithCovarianceStamped`` / ``TransformStamped``) are
+   read whole into a :class:`~daaam_cli.sources.tf_tree.TfTree`; the first message of each
+   image topic (encoding, frame) and of the CameraInfo topic is peeked at;
+2. :meth:`RosbagSource.frames` streams the image and CameraInfo messages once, in a reader
+   thread, pairs colour with depth by header stamp (:class:`StreamPairer`, the streaming form
+   of :func:`~daaam_cli.ingest.sync.pair_stamps`) and looks the camera pose up in the tree.
+   Image messages are parsed without copying their pixels (:func:`parse_image_message`,
+   rosbags' deserialiser as the fallback).
 
 Images stay encoded as they came: raw ``Image`` data as ``raw_rgb8`` / ``raw_u16`` /
 ``raw_f32`` (BGR and mono converted to RGB, row padding removed), ``CompressedImage`` bytes as
@@ -145,6 +147,9 @@ class _Bag:
 
 # -- fast image message parsing -------------------------------------------------------------
 
+_U32 = struct.Struct("<I")
+
+
 class _Stamp:
     __slots__ = ("sec", "nanosec")
 
@@ -174,7 +179,7 @@ def parse_image_message(raw: bytes, msgtype: str, ros1: bool) -> _ImageMsg | Non
     """
     buf = memoryview(raw)
     n = len(buf)
-    u32 = struct.Struct("<I").unpack_from
+    u32 = _U32.unpack_from
     try:
         if ros1:
             base, pos = 0, 4  # seq

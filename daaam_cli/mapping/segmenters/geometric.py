@@ -95,6 +95,7 @@ class GeometricSegmenter:
         self._cam_up_sum = np.zeros(3)
         self._plane_up_sum = np.zeros(3)
         self._floor_height_w: float | None = None
+        self._supports: list[dict[str, Any]] = []  # large horizontal surfaces seen: height, footprint
         self.last_debug: dict[str, np.ndarray] = {}
 
     @property
@@ -147,7 +148,7 @@ class GeometricSegmenter:
         Nf = nrm.reshape(-1, 3)
         planes = self._find_planes(P, Nf, (coarse.valid & nvalid).ravel(), coarse.Z.ravel(), (hc, wc), rng)
         up_cam = self._update_up(planes, R_wc)
-        plane_id, is_support = self._classify_planes(planes, P, coarse, up_cam, float(t_wc @ R_wc @ up_cam))
+        plane_id, is_support = self._classify_planes(planes, P, coarse, up_cam, R_wc, t_wc)
 
         background, support, below = self._refine_planes(plane_id, is_support, planes, fine)
         fg = valid_f & ~background
@@ -253,13 +254,14 @@ class GeometricSegmenter:
         return R_wc.T @ up_w
 
     def _classify_planes(self, planes: list[dict[str, Any]], P: np.ndarray, pts: _Points,
-                         up_cam: np.ndarray, cam_height_w: float) -> tuple[np.ndarray, dict[int, bool]]:
+                         up_cam: np.ndarray, R_wc: np.ndarray, t_wc: np.ndarray) -> tuple[np.ndarray, dict[int, bool]]:
         """(h, w) int8 map of plane ids kept as background or support (−1 none), and which are support.
 
         Planes are judged as a whole (the union of their sizeable connected regions), so a wall
         cut up by posters or a floor cut up by furniture is still one wall or one floor.
         """
         c = self.config
+        cam_height_w = float(t_wc @ (R_wc @ up_cam))
         h, w = pts.Z.shape
         plane_id = np.full((h, w), -1, np.int8)
         is_support: dict[int, bool] = {}
@@ -293,7 +295,7 @@ class GeometricSegmenter:
                 else:
                     cos_inc = np.abs(rp @ n) / np.maximum(np.linalg.norm(rp, axis=1), 1e-6)
                     area_m2 = float(np.sum(pix_area[region] / np.maximum(cos_inc, 0.2)))
-                    if area_m2 >= c.support_min_area_m2:
+                    if self._is_support(rp @ R_wc.T + t_wc, h_world, area_m2 >= c.support_min_area_m2):
                         kind = "support"
             elif s < -_HORIZONTAL_COS:  # facing down: the ceiling, not the underside of a table
                 if float(np.median(hr)) > _CEILING_ABOVE_CAMERA_M:
@@ -314,6 +316,29 @@ class GeometricSegmenter:
                 plane_id.ravel()[region] = i
                 is_support[i] = kind == "support"
         return plane_id, is_support
+
+    def _is_support(self, points_w: np.ndarray, height_w: float, large: bool) -> bool:
+        """Whether a horizontal region is a support surface; remembers large ones in the world frame.
+
+        A region too small to qualify on its own (a table seen at the image border) still is one
+        when it lies on a remembered support: same height within 5 cm, overlapping footprint.
+        """
+        up = self.up_world
+        assert up is not None
+        a = np.eye(3)[int(np.argmin(np.abs(up)))]
+        e1 = _unit(np.cross(up, a))
+        e2 = np.cross(up, e1)
+        uv = points_w @ np.stack([e1, e2], axis=1)
+        lo, hi = np.percentile(uv, 2, axis=0), np.percentile(uv, 98, axis=0)
+        for sup in self._supports:
+            if (abs(sup["height"] - height_w) < 0.05 and np.all(lo < sup["hi"] + 0.3)
+                    and np.all(hi > sup["lo"] - 0.3)):
+                if large:
+                    sup["lo"], sup["hi"] = np.minimum(sup["lo"], lo), np.maximum(sup["hi"], hi)
+                return True
+        if large:
+            self._supports.append({"height": height_w, "lo": lo, "hi": hi})
+        return large
 
     def _refine_planes(self, plane_id: np.ndarray, is_support: dict[int, bool], planes: list[dict[str, Any]],
                        fine: _Points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,0 +1,31 @@
+"""Configuration of the describe stage."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from daaam_cli.configuration import doc
+from daaam_cli.models.config import DescriberConfig, EmbedderConfig
+
+
+@dataclass
+class DescribeConfig:
+    """Windowed frame selection, batched localized captioning, embeddings, place descriptions."""
+
+    window_frames: int = field(default=90, metadata=doc(
+        "Frames per selection window (the authors' query_interval_frames)."))
+    slack: int = field(default=1, metadata=doc("ε of eq. (2): frames selected beyond the greedy cover K*."))
+    time_limit_s: float = field(default=10.0, metadata=doc("Time limit of one window's frame selection, seconds."))
+    solver: str = field(default="highs", metadata=doc("Frame-selection solver: 'highs' (highspy) or 'cvxpy'."))
+    alpha: float = field(default=0.5, metadata=doc("Weight of the position score in the view quality."))
+    min_area_px: float = field(default=300.0, metadata=doc("A_min of the size score tanh(area / (10 A_min))."))
+    min_obs_in_window: int = field(default=1, metadata=doc(
+        "A fragment takes part in a window's selection when it has at least this many observations in it."))
+    describer: DescriberConfig = field(default_factory=DescriberConfig, metadata=doc("The localized captioner."))
+    embedder: EmbedderConfig = field(default_factory=EmbedderConfig, metadata=doc("Text and image embedders."))
+    place_views: int = field(default=3, metadata=doc(
+        "Views described per place; its description is the majority vote over them."))
+    place_patch_radius_m: float = field(default=0.5, metadata=doc(
+        "Radius of the floor patch around a place's floor point that is described, metres."))
+    place_max_depth_m: float = field(default=4.0, metadata=doc(
+        "Only views where the place's floor point is nearer than this are used, metres."))

@@ -1,0 +1,63 @@
+"""3D context of fragments for the describer, in a gravity-aligned frame (pure).
+
+The world of a source need not be z-up (7-Scenes is y-down), so sizes and heights are
+measured along ``up_world`` (the map stage's floor normal) and across it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def align_to_up(up_world: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation R with R @ up_world = +z."""
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(up, z)
+    s = np.linalg.norm(v)
+    c = float(up @ z)
+    if s < 1e-9:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx * ((1 - c) / s**2)
+
+
+@dataclass
+class FragmentGeometry:
+    size_xyz_m: np.ndarray  # extent across, across, along up
+    bottom_m: float  # height of the lowest point above the floor
+    top_m: float
+    footprint_min: np.ndarray  # (2,) aligned horizontal box
+    footprint_max: np.ndarray
+    centroid_xyz: np.ndarray
+
+
+def fragment_geometry(points_xyz: np.ndarray, centroid_xyz: np.ndarray, R_align: np.ndarray,
+                      floor_height_m: float) -> FragmentGeometry:
+    """Robust (2–98 %) extent of a fragment's points in the gravity-aligned frame."""
+    pts = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        pts = np.asarray(centroid_xyz, dtype=np.float64).reshape(1, 3)
+    a = pts @ R_align.T
+    lo = np.percentile(a, 2, axis=0)
+    hi = np.percentile(a, 98, axis=0)
+    return FragmentGeometry(np.maximum(hi - lo, 0.0), float(lo[2] - floor_height_m), float(hi[2] - floor_height_m),
+                            lo[:2], hi[:2], np.asarray(centroid_xyz, dtype=np.float64))
+
+
+def support_of(k: int, geoms: list[FragmentGeometry], on_floor_m: float = 0.08, gap_m: float = 0.12) -> str | None:
+    """What fragment ``k`` stands on: 'the floor', 'another object', or None (unknown)."""
+    g = geoms[k]
+    if g.bottom_m <= on_floor_m:
+        return "the floor"
+    centre = (g.footprint_min + g.footprint_max) / 2
+    for j, other in enumerate(geoms):
+        if j == k or other.size_xyz_m[:2].prod() <= g.size_xyz_m[:2].prod():
+            continue
+        inside = np.all(centre >= other.footprint_min - 0.05) and np.all(centre <= other.footprint_max + 0.05)
+        if inside and abs(g.bottom_m - other.top_m) <= gap_m:
+            return "another object"
+    return None

@@ -64,46 +64,61 @@ def main() -> None:
     parser.add_argument("--no-cvxpy", action="store_true", help="only time select_frames")
     args = parser.parse_args()
 
-    select_frames(*drifting_window(N_FRAMES, 20, 0))  # import / first-call costs out of the timings
-    print(f"{N_FRAMES} frames per window, {args.instances} windows per size; times in ms")
+    warm = drifting_window(N_FRAMES, 20, 0)  # import and first-call costs out of the timings
+    select_frames(*warm)
+    if not args.no_cvxpy:
+        select_frames(*warm, solver="cvxpy")
+    print(f"{N_FRAMES} frames per window, {args.instances} windows per size, one thread; times in ms")
     header = (
-        f"{'frags':>5} | {'ours med':>8} {'max':>7} {'gap max':>8} {'methods':>16} | "
-        f"{'cvxpy med':>9} {'max':>8} {'gap max':>8} {'limit':>5} | {'speed-up med':>12} {'min':>6}"
+        f"{'frags':>5} | {'ours med':>8} {'max':>7} {'cert gap':>8} {'limit':>5} | "
+        f"{'cvxpy med':>9} {'max':>8} {'cert gap':>8} {'limit':>5} | {'gap ours':>8} {'cvxpy':>7} | "
+        f"{'speed-up med':>12} {'min':>6}"
     )
     print(header)
     print("-" * len(header))
+    notes = []
     for m in args.sizes:
-        ours_t, ours_gap, cvx_t, cvx_gap, ratio, methods = [], [], [], [], [], {}
-        hits = 0
+        ours_t, ours_cert, ours_obj, cvx_t, cvx_cert, cvx_obj = [], [], [], [], [], []
+        methods: dict[str, int] = {}
+        ours_hits = cvx_hits = 0
         for seed in range(args.instances):
             visible, quality = drifting_window(N_FRAMES, m, 1000 * m + seed)
             t0 = time.perf_counter()
             ours = select_frames(visible, quality, time_limit_s=args.limit)
-            t_ours = time.perf_counter() - t0
+            ours_t.append(time.perf_counter() - t0)
+            ours_cert.append(ours.gap)
+            ours_obj.append(ours.objective)
+            ours_hits += ours.status == "time_limit"
             methods[ours.method] = methods.get(ours.method, 0) + 1
-            ours_t.append(t_ours)
-            best = ours.objective
             if not args.no_cvxpy:
                 t0 = time.perf_counter()
                 base = select_frames(visible, quality, solver="cvxpy", time_limit_s=args.cvxpy_limit)
-                t_cvx = time.perf_counter() - t0
-                hits += base.status == "time_limit"
-                best = max(best, base.objective)
-                cvx_t.append(t_cvx)
-                cvx_gap.append((best - base.objective) / best)
-                ratio.append(t_cvx / t_ours)
-            ours_gap.append((best - ours.objective) / best)
+                cvx_t.append(time.perf_counter() - t0)
+                cvx_cert.append(base.gap)
+                cvx_obj.append(base.objective)
+                cvx_hits += base.status == "time_limit"
         line = (
-            f"{m:>5} | {np.median(ours_t) * 1e3:8.1f} {np.max(ours_t) * 1e3:7.1f} {np.max(ours_gap):8.1e} "
-            f"{','.join(f'{k}:{v}' for k, v in sorted(methods.items())):>16} | "
+            f"{m:>5} | {np.median(ours_t) * 1e3:8.1f} {np.max(ours_t) * 1e3:7.1f} {np.max(ours_cert):8.1e} "
+            f"{ours_hits:>5} | "
         )
         if cvx_t:
+            best = np.maximum(ours_obj, cvx_obj)
+            gap_ours = np.max((best - np.asarray(ours_obj)) / best)
+            gap_cvx = np.max((best - np.asarray(cvx_obj)) / best)
+            ratio = np.asarray(cvx_t) / np.asarray(ours_t)
             line += (
-                f"{np.median(cvx_t) * 1e3:9.1f} {np.max(cvx_t) * 1e3:8.1f} {np.max(cvx_gap):8.1e} {hits:>5} | "
-                f"{np.median(ratio):11.1f}x {np.min(ratio):5.1f}x"
+                f"{np.median(cvx_t) * 1e3:9.1f} {np.max(cvx_t) * 1e3:8.1f} {np.max(cvx_cert):8.1e} {cvx_hits:>5} | "
+                f"{gap_ours:8.1e} {gap_cvx:7.1e} | {np.median(ratio):11.1f}x {np.min(ratio):5.1f}x"
             )
         print(line, flush=True)
-    print("gap: relative to the better of the two objectives; limit: cvxpy runs that hit their time limit")
+        notes.append(f"{m} fragments settled by: " + ", ".join(f"{k} {v}" for k, v in sorted(methods.items())))
+    print(
+        "cert gap: largest certified gap a solver reported; limit: runs that hit their time limit;\n"
+        "gap ours / cvxpy: largest shortfall against the better of the two objectives;\n"
+        "speed-up: cvxpy time / select_frames time per window (median, minimum)."
+    )
+    for note in notes:
+        print(note)
 
 
 if __name__ == "__main__":

@@ -203,7 +203,7 @@ def test_recording_opens_with_rosbags_anyreader(small) -> None:
         assert conns["/tf_static"].ext.offered_qos_profiles[0].durability == QosDurability.TRANSIENT_LOCAL
         assert conns["/camera/color/image_raw"].msgcount == small["gt"]["num_frames"]
         seen = set()
-        for conn, stamp, raw in reader.messages(connections=list(conns.values())):
+        for conn, _stamp, raw in reader.messages(connections=list(conns.values())):
             if conn.topic in seen:
                 continue
             msg = reader.deserialize(raw, conn.msgtype)
@@ -368,7 +368,7 @@ def _last_seen(obj: dict, t: float) -> float | None:
 
 def _in_polygon(x: float, y: float, poly: list) -> bool:
     inside = False
-    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1]):
+    for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1], strict=True):
         if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
             inside = not inside
     return inside

@@ -134,28 +134,42 @@ def describe(
 
 @app.command(rich_help_panel=PIPELINE)
 @command
-def optimize(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
+def optimize(run: Annotated[Path, typer.Argument(help="Run directory (after describe).")], *,
+             opts: GlobalOptions) -> None:
     """Factor-graph optimisation of node positions and reconciliation of fragments."""
-    _not_built("optimize")
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.optimize.stage import run_optimize
+
+    print_stage_result("optimize", run_optimize(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
 
 
 @app.command(rich_help_panel=PIPELINE)
 @command
-def cluster(run: Annotated[Path, typer.Argument(help="Run directory.")], *, opts: GlobalOptions) -> None:
+def cluster(run: Annotated[Path, typer.Argument(help="Run directory (after optimize).")], *,
+            opts: GlobalOptions) -> None:
     """Regions from the places graph, objects to regions, region summaries."""
-    _not_built("cluster")
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.cluster.stage import run_cluster
+
+    print_stage_result("cluster", run_cluster(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
 
 
 @app.command(rich_help_panel=PIPELINE)
 @command
 def export(
-    run: Annotated[Path, typer.Argument(help="Run directory.")],
-    formats: Annotated[Optional[list[str]], typer.Option("--format", help="json, graphml, spark-dsg, png.")] = None,
+    run: Annotated[Path, typer.Argument(help="Run directory (after cluster).")],
+    formats: Annotated[Optional[list[str]], typer.Option(
+        "--format", help="json, graphml, spark-dsg, png (repeatable; default: all).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
     """Write the scene graph as JSON, GraphML, Spark-DSG and a top-down picture."""
-    _not_built("export")
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.export.stage import run_export
+
+    split = [f.strip() for item in formats or [] for f in item.split(",") if f.strip()] or None
+    outcome = run_export(Path(run), opts.load_config_for(run), split, force=opts.force)
+    print_stage_result("export", outcome, Path(run))
 
 
 @app.command(rich_help_panel=PIPELINE)
@@ -163,11 +177,22 @@ def export(
 def run(
     src: Annotated[Path, typer.Argument(help="Recording or dataset folder.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")],
+    segmenter: Annotated[Optional[str], typer.Option("--segmenter", help="geometric, oracle or fastsam.")] = None,
+    describer: Annotated[Optional[str], typer.Option("--describer", help="attributes, dam, hf or openai.")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
     """All stages in batch: ingest → map → describe → optimize → cluster → export."""
-    _not_built("run")
+    from daaam_cli.batch import run_pipeline
+    from daaam_cli.cli.summaries import PipelineProgress
+
+    cfg = opts.load_config_for(out)
+    if segmenter is not None:
+        cfg.map.segmenter.name = segmenter
+    if describer is not None:
+        cfg.describe.describer.backend = describer
+    with PipelineProgress(Path(out)) as progress:
+        run_pipeline(Path(src), Path(out), cfg, force=opts.force, on_stage=progress.update)
 
 
 @app.command(rich_help_panel=PIPELINE)
@@ -654,4 +679,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry() -> None:
+    # One thread per library unless the user says otherwise: on small machines two threads of
+    # OpenMP (open3d integration), OpenBLAS or torch were 4-20x slower under load. Must be set
+    # before those libraries are first imported.
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     sys.exit(main())

@@ -89,3 +89,77 @@ def print_describe_summary(outcome: StageOutcome, run: Path) -> None:
     if not outcome.skipped:
         table.add_row("time", f"{outcome.seconds:.1f} s")
     console.print(table)
+
+
+def _flat(result: dict, prefix: str = "") -> list[tuple[str, str]]:
+    rows = []
+    for key, value in result.items():
+        if isinstance(value, dict) and len(value) <= 12:
+            rows.extend(_flat(value, f"{prefix}{key}."))
+        elif isinstance(value, (list, tuple)) and len(value) > 6:
+            rows.append((prefix + key, f"{len(value)} items"))
+        else:
+            rows.append((prefix + key, str(value)))
+    return rows
+
+
+def print_stage_result(stage: str, outcome: StageOutcome, run: Path) -> None:
+    """A generic two-column table of a stage's result."""
+    from rich.table import Table
+
+    from daaam_cli.cli.console import out as console
+
+    if outcome.skipped:
+        console.print(f"{stage}: up to date in {run} (use --force to rerun)")
+    table = Table(title=f"{stage} → {run / stage}", show_header=False)
+    for key, value in _flat(outcome.result):
+        table.add_row(key, value)
+    if not outcome.skipped:
+        table.add_row("time", f"{outcome.seconds:.1f} s")
+    console.print(table)
+
+
+class PipelineProgress:
+    """Per-stage progress of `daaam run`: a spinner while a stage runs, a line when it ends."""
+
+    def __init__(self, run: Path):
+        self.run = run
+        self._status = None
+
+    def __enter__(self) -> PipelineProgress:
+        return self
+
+    def update(self, stage: str, event: str, outcome: StageOutcome | None) -> None:
+        from daaam_cli.cli.console import console
+
+        if event == "start":
+            self._status = console.status(f"[bold]{stage}[/] running …")
+            self._status.__enter__()
+            return
+        if self._status is not None:
+            self._status.__exit__(None, None, None)
+            self._status = None
+        assert outcome is not None
+        r = outcome.result
+        detail = {
+            "ingest": lambda: f"{r.get('frames')} frames, {r.get('duration_s')} s at {r.get('rate_hz')} Hz",
+            "map": lambda: f"{r.get('fragments')} fragments, {r.get('places')} places, {r.get('background_triangles')} "
+                           "background triangles",
+            "describe": lambda: f"{r.get('descriptions')} descriptions of {r.get('fragments_described')} fragments in "
+                                f"{r.get('windows')} windows",
+            "optimize": lambda: f"{r.get('objects')} objects from {r.get('fragments')} fragments",
+            "cluster": lambda: f"{r.get('regions')} regions, {r.get('places')} places, {r.get('visits')} visits",
+            "export": lambda: ", ".join(str(v) for v in (r.get("files") or {}).values()),
+        }.get(stage, lambda: "")()
+        state = "up to date" if outcome.skipped else f"{outcome.seconds:.1f} s"
+        console.print(f"[green]✓[/] [bold]{stage:<9}[/] {state:>10}  {detail}", highlight=False)
+
+    def __exit__(self, *exc: object) -> None:
+        from daaam_cli.cli.console import console, out
+
+        if self._status is not None:
+            self._status.__exit__(None, None, None)
+        if exc[0] is None:
+            out.print(f"\nScene graph: {self.run / 'export'}  (query it: daaam search {self.run} \"red chair\")")
+            if exc[0] is None:
+                console.print("", end="")

@@ -17,7 +17,8 @@ view quality ``q[i, j]`` (frame ``i``, fragment ``j``):
 Fragments visible in no frame of the window cannot be assigned: they are left out of both
 problems (they would make eq. (2) infeasible) and get ``assignment = -1``.
 
-How the default ``"highs"`` route solves eq. (2) exactly and fast:
+How the default ``"highs"`` route solves eq. (2) exactly and fast (each step can only end the
+search with a proof, never with a guess):
 
 * **Exact reductions**, iterated to a fixed point: a fragment that only one candidate frame
   can serve forces that frame; a fragment served by a forced frame keeps it as a free
@@ -26,19 +27,27 @@ How the default ``"highs"`` route solves eq. (2) exactly and fast:
   uncovered fragment the other misses) is removed while enough frames remain, because
   swapping it for its dominator never lowers the objective; identical fragment columns are
   merged with a weight; a fragment with a single improving frame becomes a linear term.
-* **Incumbent.** Two starts, each followed by a best-improvement 1-swap local search: the
-  greedy cover plus the best extra frames, and a dynamic programme over the frames in time
-  order that charges every fragment to the two selected frames around its best view. The
-  programme is exact when each fragment is visible in one contiguous run with unimodal
-  quality (an object drifting through the image) and a good guess otherwise.
-* **Bound.** The LP relaxation of the disaggregated facility-location model
-  (``y_ij ≤ x_i``, the tight one; the cumulative radius formulation of Cornuéjols,
-  Nemhauser & Wolsey has the same bound and was slower in HiGHS here). The bound actually
-  reported is recomputed from the LP's row duals as a Lagrangian bound, valid for any
-  multipliers. When the incumbent meets it, it is optimal (the usual case on real tracks).
-* **Otherwise** a branch and bound in HiGHS (highspy, one thread, the incumbent as MIP
-  start), after Lagrangian reduced-cost fixing with the LP duals. When the time limit is
-  hit the best solution is returned with the gap certified by the dual bound.
+* **Time-order dynamic programmes** (:func:`_time_dp`). Charging every fragment to the two
+  selected frames around its best view makes the objective a sum over consecutive selected
+  frames, which a DP maximises in ``O(p·n²)``. Valued at the better of the two frames it
+  gives the starting selection (exact for objects visible in one contiguous run with
+  unimodal quality, i.e. drifting through the image); valued with the best views beyond the
+  pair it over-estimates every selection, which gives an upper bound and, by a forward and
+  a backward pass, an upper bound with each frame forced in: frames whose bound is below the
+  incumbent leave the problem before any LP.
+* **Incumbent**: that selection (and the greedy cover when the DP is far from its bound),
+  each improved by a best-improvement 1-swap local search vectorised over all swaps.
+* **LP bound**: the LP relaxation of the disaggregated facility-location model
+  (``y_ij ≤ x_i``; the cumulative "radius" formulation of Cornuéjols, Nemhauser & Wolsey has
+  the same bound and was slower in HiGHS here), relaxed further around the incumbent: an
+  assignment worth no more than the second-best selected frame of its fragment is replaced
+  by a free fallback at that value, which leaves the bound unchanged when the incumbent is
+  LP-optimal and halves the model. The bound is recomputed from the LP's row duals as a
+  Lagrangian bound, valid for any multipliers. When the incumbent meets it (the usual case
+  on real tracks), it is optimal.
+* **Otherwise** Lagrangian reduced-cost fixing with those duals, then a branch and bound in
+  HiGHS (highspy, one thread, the incumbent as MIP start). When the time limit is hit the
+  best solution is returned with the gap certified by the best bound found.
 
 The ``"cvxpy"`` route is the authors' plain formulation of eq. (2) (boolean ``x`` and ``y``
 over all frames × fragments, ``y ≤ x``, ``y ≤ v``) through cvxpy + HiGHS, kept as an option
@@ -771,7 +780,7 @@ def _solve_highs(
     sel, inc = np.zeros(core.frames.size, dtype=bool), -np.inf
     starts = [] if dp.frames is None else [core.rows_of(dp.frames)]
     for i, start in enumerate([*starts, core.rows_of(cover)]):
-        if i > 0 and good_enough(inc, bound) or i > 0 and inc >= bound - 0.01 * abs(bound):
+        if i > 0 and inc >= bound - 0.01 * abs(bound):
             break
         cand = _local_search(core, _fill(core, start))
         if core.value(cand) > inc:
@@ -788,10 +797,13 @@ def _solve_highs(
     pruned = float(row_bound[drop].max(initial=-np.inf))
     sub = core.subset(~drop)
     sel = sel[~drop]
-    info["reduction"] = dataclasses.replace(stats, n_bounded_out_frames=int(drop.sum()))
 
     def frames_of(rows: np.ndarray) -> np.ndarray:
         return np.concatenate([core.forced, sub.frames[rows]])
+
+    info["reduction"] = dataclasses.replace(stats, n_bounded_out_frames=int(drop.sum()))
+    if sub.frames.size <= sub.p:  # only the incumbent's frames are left
+        return finish(frames_of(sel), "optimal", max(inc, pruned), "bound", **info)
 
     t_solve = time.perf_counter()
     relaxed = _FacilityModel(sub, floor=_floors(sub, sel)).solve_lp(threads, time_limit_s - (t_solve - t_start))
@@ -828,7 +840,7 @@ def _solve_highs(
     if sel_mip is not None and sub.value(sel_mip) > inc:
         sel, inc = sel_mip, sub.value(sel_mip)
     bound = min(bound, max(mip_bound, pruned))
-    status: Status = "optimal" if optimal and pruned < cutoff or good_enough(inc, bound) else "time_limit"
+    status: Status = "optimal" if optimal or good_enough(inc, bound) else "time_limit"
     return finish(frames_of(sel), status, bound, "mip", solve_time_s=solve_time, mip_nodes=nodes, **info)
 
 

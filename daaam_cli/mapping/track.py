@@ -30,6 +30,7 @@ from daaam_cli.mapping.segment import Segment
 
 GRID_WIDTH = 160  # masks are compared and back-projected on a grid about this wide
 _INF = 1e6
+_CONTAINMENT_WEIGHT = 0.8
 
 
 @dataclass
@@ -117,18 +118,23 @@ class GridMask:
         return cls(0, 0, np.zeros((0, 0), bool), 0)
 
 
-def grid_mask_iou(a: GridMask, b: GridMask) -> float:
-    """IoU of two grid masks (0 when either is empty)."""
+def grid_mask_intersection(a: GridMask, b: GridMask) -> int:
+    """Pixels two grid masks share."""
     if a.area == 0 or b.area == 0:
-        return 0.0
+        return 0
     y0, x0 = max(a.y0, b.y0), max(a.x0, b.x0)
     y1 = min(a.y0 + a.crop.shape[0], b.y0 + b.crop.shape[0])
     x1 = min(a.x0 + a.crop.shape[1], b.x0 + b.crop.shape[1])
     if y1 <= y0 or x1 <= x0:
-        return 0.0
-    inter = int(np.count_nonzero(a.crop[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
-                                 & b.crop[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]))
-    return inter / float(a.area + b.area - inter)
+        return 0
+    return int(np.count_nonzero(a.crop[y0 - a.y0:y1 - a.y0, x0 - a.x0:x1 - a.x0]
+                                & b.crop[y0 - b.y0:y1 - b.y0, x0 - b.x0:x1 - b.x0]))
+
+
+def grid_mask_iou(a: GridMask, b: GridMask) -> float:
+    """IoU of two grid masks (0 when either is empty)."""
+    inter = grid_mask_intersection(a, b)
+    return inter / float(a.area + b.area - inter) if inter else 0.0
 
 
 @dataclass
@@ -145,6 +151,7 @@ class _Track:
     last_step: int
     lost: bool = False
     mask_area_grid: float = 0.0
+    truncated: bool = False  # the last mask touched the image border: the object may be larger
     warped_mask: GridMask | None = field(default=None, repr=False)
     visible: bool = True
 
@@ -160,6 +167,7 @@ class _Detection:
     points_world: np.ndarray
     centroid_xyz: np.ndarray
     extent_m: float
+    truncated: bool
 
 
 def _xyxy_to_xywh(b: np.ndarray) -> np.ndarray:
@@ -192,6 +200,7 @@ class Tracker:
         self._T_cam_world_prev: np.ndarray | None = None
         self._rng = np.random.default_rng(seed)
         self._stride = 1
+        self._height = self._width = 0
         self.removed: list[TrackInfo] = []
         """Tracks removed by the latest :meth:`step` (the map stage closes their fragments)."""
 
@@ -208,6 +217,7 @@ class Tracker:
         H, W = frame.depth_m.shape
         stride = max(1, int(round(W / GRID_WIDTH)))
         self._stride = stride
+        self._height, self._width = H, W
         depth_g = np.asarray(frame.depth_m, dtype=np.float32)[::stride, ::stride]
         depth_g = np.where(np.isfinite(depth_g), depth_g, 0.0)
         gh, gw = depth_g.shape
@@ -316,7 +326,9 @@ class Tracker:
             pw = np.zeros((0, 3))
             centroid = np.full(3, np.nan)
             extent = 0.0
-        return _Detection(seg, gm, pw, centroid, extent)
+        bx = np.asarray(seg.box_xyxy, float)
+        truncated = bool(bx[0] <= 2 or bx[1] <= 2 or bx[2] >= self._width - 2 or bx[3] >= self._height - 2)
+        return _Detection(seg, gm, pw, centroid, extent, truncated)
 
     def _project(self, pw: np.ndarray, T_cam_world: np.ndarray,
                  proj: tuple[float, float, float, float, int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -337,7 +349,8 @@ class Tracker:
         """
         c = self.config
         gh, gw = depth_g.shape
-        both = front & front0
+        limit = 4.0 * max(gh, gw) * stride  # points far outside both views would swing the box wildly
+        both = front & front0 & np.all(np.abs(uv) < limit, axis=1) & np.all(np.abs(uv0) < limit, axis=1)
         if both.sum() >= 3:
             a, b = uv0[both], uv[both]
             c0, c1 = (a.min(0) + a.max(0)) / 2, (b.min(0) + b.max(0)) / 2
@@ -369,6 +382,10 @@ class Tracker:
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((2 * r + 1, 2 * r + 1), np.uint8),
                              borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
         t.warped_mask = GridMask(y0, x0, m, int(np.count_nonzero(m)))
+        if t.lost:
+            # a lost track's filter drifted while unseen; its warped points say where it is now
+            t.mean[:4] = _xyxy_to_xywh(np.array([x0, y0, x1, y1], float) * stride)
+            t.mean[4:] = 0.0
 
     def _associate(self, tracks: list[_Track], det_idx: list[int], dets: list[_Detection],
                    thresh: float) -> tuple[list[tuple[int, int]], list[int], list[int]]:
@@ -392,14 +409,21 @@ class Tracker:
                                   & (dboxes[:, 1] < tb[3]) & (dboxes[:, 3] > tb[1]))
             sim[i] = (1 - w) * biou[i]
             for j in near:
-                sim[i, j] += w * grid_mask_iou(wm, sel[j].grid_mask)
+                dm = sel[j].grid_mask
+                inter = grid_mask_intersection(wm, dm)
+                m_sim = inter / float(wm.area + dm.area - inter) if inter else 0.0
+                if t.truncated:
+                    # more of a border-cut object comes into view: the old part lies inside the new mask
+                    m_sim = max(m_sim, _CONTAINMENT_WEIGHT * inter / max(wm.area, 1))
+                sim[i, j] += w * m_sim
         cost = 1.0 - sim
         # 3D consistency: the segment's centroid must lie near the track's last centroid
         tc = np.array([t.centroid_xyz for t in tracks])
         dc = np.array([d.centroid_xyz for d in sel])
         dist = np.linalg.norm(tc[:, None, :] - dc[None, :, :], axis=-1)
-        gate = c.centroid_gate_m + c.centroid_gate_extent * np.array([t.extent_m for t in tracks])
-        cost[np.isfinite(dist) & (dist > gate[:, None])] = _INF
+        extent = np.maximum(np.array([t.extent_m for t in tracks])[:, None], np.array([d.extent_m for d in sel])[None, :])
+        gate = c.centroid_gate_m + c.centroid_gate_extent * extent
+        cost[np.isfinite(dist) & (dist > gate)] = _INF
         cost[[i for i, t in enumerate(tracks) if not t.visible]] = _INF
         cost[cost > thresh] = _INF
         r_idx, c_idx = linear_sum_assignment(cost)
@@ -416,6 +440,7 @@ class Tracker:
             t.centroid_xyz = det.centroid_xyz
             t.extent_m = det.extent_m
             t.mask_area_grid = float(det.grid_mask.area)
+        t.truncated = det.truncated
         t.n_obs += 1
         t.last_frame = frame_index
         t.last_step = self._step
@@ -426,6 +451,7 @@ class Tracker:
         t = _Track(self._next_id, mean, cov, det.points_world, det.centroid_xyz, det.extent_m, 1,
                    frame_index, frame_index, self._step)
         t.mask_area_grid = float(det.grid_mask.area)
+        t.truncated = det.truncated
         self._next_id += 1
         self._tracks.append(t)
         self.counts.created += 1

@@ -66,7 +66,7 @@ def position_at(obj: dict, t_s: float) -> list[float] | None:
 def room_time_s(agent: list[dict], room: str, t_s: float) -> float:
     """Seconds spent in ``room`` up to ``t_s``: each frame interval [t_i, t_i+1) counts for the room of frame i."""
     total = 0.0
-    for a, b in zip(agent, agent[1:]):
+    for a, b in zip(agent, agent[1:], strict=False):
         if a["t_s"] >= t_s:
             break
         if a["room"] == room:

@@ -22,11 +22,13 @@ import numpy as np
 from daaam_cli import __version__
 from daaam_cli.artifacts.atomic import write_json_atomic, write_text_atomic
 from daaam_cli.configuration import config_hash
-from daaam_cli.core.geometry import invert_T, make_T, matrix_to_quat_wxyz
+from daaam_cli.core.geometry import invert_T, matrix_to_quat_wxyz
 from daaam_cli.core.types import CameraIntrinsics
 from daaam_cli.errors import ConfigError, InputError
-from daaam_cli.sim import writer as topics
+from daaam_cli.sim import names
 from daaam_cli.sim.config import SimConfig
+from daaam_cli.sim.world import T_base_cam_of, check_config, intrinsics_of, sensor_images, static_transforms
+from daaam_cli.sim.writer import RecordingWriter
 
 log = logging.getLogger(__name__)
 
@@ -35,10 +37,6 @@ GROUND_TRUTH = "ground_truth.json"
 QUESTIONS = "questions.json"
 SIM_CONFIG = "sim_config.yaml"
 OUTPUTS = (RECORDING, GROUND_TRUTH, QUESTIONS, SIM_CONFIG)
-
-# camera_link → optical frame: x right, y down, z forward
-R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-CAMERA_FORWARD_OFFSET_M = 0.1
 
 
 @dataclass
@@ -59,65 +57,6 @@ class SimOutcome:
 
 def sim_section(cfg: Any) -> SimConfig:
     return cfg.sim if hasattr(cfg, "sim") else cfg
-
-
-def intrinsics_of(sim: SimConfig) -> CameraIntrinsics:
-    if sim.width < 8 or sim.height < 8:
-        raise ConfigError(f"config 'sim.width/height': {sim.width}x{sim.height} is too small; expected at least 8x8")
-    fx = sim.fx if sim.fx is not None else 525.0 * sim.width / 640.0
-    fy = sim.fy if sim.fy is not None else fx
-    cx = sim.cx if sim.cx is not None else (sim.width - 1) / 2.0
-    cy = sim.cy if sim.cy is not None else (sim.height - 1) / 2.0
-    return CameraIntrinsics(float(fx), float(fy), float(cx), float(cy), int(sim.width), int(sim.height),
-                            (0.0, 0.0, 0.0, 0.0, 0.0))
-
-
-def static_transforms(sim: SimConfig) -> list[tuple[str, str, np.ndarray]]:
-    """base_link → camera_link (height, pitch down) → camera_color_optical_frame."""
-    pitch = math.radians(sim.camera_pitch_deg)
-    c, s = math.cos(pitch), math.sin(pitch)
-    R_pitch = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # +pitch about y tips x (forward) down
-    T_base_link = make_T(R_pitch, np.array([CAMERA_FORWARD_OFFSET_M, 0.0, sim.camera_height_m]))
-    T_link_opt = make_T(R_LINK_OPTICAL, np.zeros(3))
-    return [(topics.BASE_FRAME, topics.CAMERA_LINK_FRAME, T_base_link),
-            (topics.CAMERA_LINK_FRAME, topics.OPTICAL_FRAME, T_link_opt)]
-
-
-def T_base_cam_of(sim: SimConfig) -> np.ndarray:
-    (_, _, a), (_, _, b) = static_transforms(sim)
-    return a @ b
-
-
-def T_world_base_of(x: float, y: float, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return make_T(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.array([x, y, 0.0]))
-
-
-def frame_times_of(sim: SimConfig) -> list[float]:
-    if sim.rate_hz <= 0:
-        raise ConfigError(f"config 'sim.rate_hz': {sim.rate_hz} is not positive")
-    if sim.duration_s <= 0:
-        raise ConfigError(f"config 'sim.duration_s': {sim.duration_s} is not positive")
-    n = int(math.floor(sim.duration_s * sim.rate_hz + 1e-9))
-    return [i / sim.rate_hz for i in range(max(n, 1))]
-
-
-def _check(sim: SimConfig) -> None:
-    from daaam_cli.sim.scene import KNOWN_ROOMS
-
-    if not sim.rooms:
-        raise ConfigError("config 'sim.rooms' is empty; expected room names, e.g. [kitchen, office]")
-    for name in sim.rooms:
-        if name not in KNOWN_ROOMS:
-            import difflib
-
-            close = difflib.get_close_matches(name, KNOWN_ROOMS, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise ConfigError(f"config 'sim.rooms': unknown room '{name}'{hint} (known: {', '.join(KNOWN_ROOMS)})")
-    if len(sim.room_size_m) != 2 or not 2.5 <= sim.room_size_m[0] <= sim.room_size_m[1]:
-        raise ConfigError(f"config 'sim.room_size_m': {sim.room_size_m} should be [min, max] with 2.5 <= min <= max")
-    if sim.compression not in ("zstd", "lz4", "none"):
-        raise ConfigError(f"config 'sim.compression': '{sim.compression}' is not one of zstd, lz4, none")
 
 
 def known_presets() -> list[str]:
@@ -151,6 +90,11 @@ def _up_to_date(out_dir: Path, chash: str) -> bool:
     return gt.get("config_hash") == chash and gt.get("producer", {}).get("version") == __version__
 
 
+def stamp_ns(sim: SimConfig, t_s: float) -> int:
+    """Message stamp of sim time ``t_s``: the time origin plus ``t_s`` (integer nanoseconds)."""
+    return sim.time_origin_ns + round(t_s * 1e9)
+
+
 def _producer() -> dict[str, str]:
     return {"name": "daaam sim", "version": __version__}
 
@@ -162,10 +106,10 @@ def _write_config(out_dir: Path, sim: SimConfig) -> None:
 
 
 def _topic_table(with_instance: bool) -> dict[str, str]:
-    t = {"color": topics.TOPIC_COLOR, "depth": topics.TOPIC_DEPTH, "camera_info": topics.TOPIC_INFO,
-         "tf": topics.TOPIC_TF, "tf_static": topics.TOPIC_TF_STATIC}
+    t = {"color": names.TOPIC_COLOR, "depth": names.TOPIC_DEPTH, "camera_info": names.TOPIC_INFO,
+         "tf": names.TOPIC_TF, "tf_static": names.TOPIC_TF_STATIC}
     if with_instance:
-        t["instance"] = topics.TOPIC_INSTANCE
+        t["instance"] = names.TOPIC_INSTANCE
     return t
 
 
@@ -175,7 +119,7 @@ def _intrinsics_dict(intr: CameraIntrinsics) -> dict[str, Any]:
 
 
 def _camera_dict(sim: SimConfig) -> dict[str, Any]:
-    return {"frame_id": topics.OPTICAL_FRAME, "base_frame": topics.BASE_FRAME,
+    return {"frame_id": names.OPTICAL_FRAME, "base_frame": names.BASE_FRAME,
             "height_m": sim.camera_height_m, "pitch_deg": sim.camera_pitch_deg,
             "T_base_cam": [[round(float(v), 9) for v in row] for row in T_base_cam_of(sim)]}
 
@@ -201,88 +145,39 @@ def run_sim(out_dir: Path, cfg: Any, force: bool = False,
     out_dir = Path(out_dir)
     if sim.mesh_path or sim.trajectory_path:
         return run_mesh_sim(out_dir, sim, force=force, progress=progress)
-    _check(sim)
+    check_config(sim)
     chash = config_hash(sim)
     if not force and _up_to_date(out_dir, chash):
         return SimOutcome(out_dir, skipped=True)
     t_start = time.perf_counter()
-    from daaam_cli.sim.events import make_person, schedule_object_events
     from daaam_cli.sim.ground_truth import VisibilityTracker, build_ground_truth
-    from daaam_cli.sim.objects import PERSON_CLASS, person_mesh
-    from daaam_cli.sim.primitives import rot_z
+    from daaam_cli.sim.objects import PERSON_CLASS
     from daaam_cli.sim.questions import generate_questions
-    from daaam_cli.sim.render import GeometrySet, pixel_directions, render, to_sensor_images
-    from daaam_cli.sim.scene import generate_scene
-    from daaam_cli.sim.trajectory import Planner, plan_person_walks, plan_tour
+    from daaam_cli.sim.world import build_world
 
-    seeds = np.random.SeedSequence(sim.seed).spawn(4)
-    rng_scene, rng_tour, rng_events, rng_person = (np.random.default_rng(s) for s in seeds)
-    scene = generate_scene(list(sim.rooms), (sim.room_size_m[0], sim.room_size_m[1]), sim.wall_height_m,
-                           sim.door_width_m, sim.objects_per_room, sim.robot_radius_m, rng_scene)
-    assert scene.free_grid is not None
-    planner = Planner(scene.free_grid, sim.robot_radius_m + 0.05)
-    frame_times = frame_times_of(sim)
-    tour = plan_tour(scene, planner, frame_times[-1] + 1e-6, sim.robot_speed_mps, math.radians(sim.robot_turn_rate_dps),
-                     math.radians(sim.spin_deg), rng_tour)
-    base_poses = [tour.pose(t) for t in frame_times]
+    world = build_world(sim)
+    scene, person, frame_times = world.scene, world.person, world.frame_times
     room_names = [r.name for r in scene.rooms]
-    frame_rooms = []
-    for x, y, _ in base_poses:
-        room = scene.room_at(x, y)
-        frame_rooms.append(room_names.index(room.name) if room else -1)
-    events = schedule_object_events(scene, frame_rooms, frame_times, sim.rate_hz, sim.moved_objects,
-                                    sim.removed_objects, sim.appeared_objects, rng_events)
-    walks = []
-    if sim.person_walks > 0:
-        person_planner = Planner(scene.free_grid, 0.3)
-        walks = plan_person_walks(scene, tour, person_planner, sim.person_walks, sim.person_speed_mps, rng_person)
-    person = make_person(scene, walks, rng_person)
-    max_id = len(scene.objects) + (1 if person else 0)
-    if max_id > 65535:
-        raise ConfigError(f"{max_id} objects do not fit 16-bit instance ids; lower sim.objects_per_room")
-
-    intr = intrinsics_of(sim)
-    dirs = pixel_directions(intr)
-    T_base_cam = T_base_cam_of(sim)
-    visibility = VisibilityTracker(max_id, sim.visibility_min_pixels)
+    visibility = VisibilityTracker(world.max_id, sim.visibility_min_pixels)
     agent: list[dict] = []
-    cache: dict[tuple, GeometrySet] = {}
-    chash_meta = {"seed": str(sim.seed), "config_hash": chash, "producer": f"daaam sim {__version__}"}
+    meta = {"seed": str(sim.seed), "config_hash": chash, "producer": f"daaam sim {__version__}"}
     t_render = 0.0
-    with topics.RecordingWriter(out_dir / RECORDING, intr, sim.compression, with_instance=True,
-                                metadata=chash_meta, library=f"daaam-sim/{__version__}") as rec:
-        origin = sim.time_origin_ns
-        rec.write_static_transforms(origin, static_transforms(sim))
+    with RecordingWriter(out_dir / RECORDING, world.intrinsics, sim.compression, with_instance=True,
+                                metadata=meta, library=f"daaam-sim/{__version__}") as rec:
+        rec.write_static_transforms(sim.time_origin_ns, static_transforms(sim))
         for i in _progress(range(len(frame_times)), len(frame_times), progress):
-            t = frame_times[i]
-            key = tuple((o.id, k) for o in scene.objects for k, p in enumerate(o.placements) if p.active(t))
-            if key not in cache:
-                cache.clear()
-                cache[key] = GeometrySet([(scene.background, 0)] + [(scene.object(oid).world_mesh(k), oid)
-                                                                     for oid, k in key])
-            dynamic = None
-            if person is not None:
-                pose = person.pose(t)
-                if pose is not None:
-                    px, py, heading, walked = pose
-                    mesh = person_mesh(person.rgb, walked / 0.35 * math.pi / 2).transformed(
-                        rot_z(heading - math.pi / 2), (px, py, 0.0))
-                    dynamic = GeometrySet([(mesh, person.id)])
-            x, y, yaw = base_poses[i]
-            T_world_base = T_world_base_of(x, y, yaw)
-            T_world_cam = T_world_base @ T_base_cam
             r0 = time.perf_counter()
-            view = render(cache[key], T_world_cam, intr, dirs, sim.ambient, dynamic)
+            view = world.render(i)
             t_render += time.perf_counter() - r0
-            frame_rng = np.random.default_rng(np.random.SeedSequence([sim.seed, 1, i]))
-            rgb8, depth_mm = to_sensor_images(view, sim.min_depth_m, sim.max_depth_m, sim.depth_noise_base_m,
-                                              sim.depth_noise_scale, sim.depth_dropout, sim.rgb_noise, frame_rng)
-            visibility.add(t, view.instance)
-            rec.write_frame(origin + round(t * 1e9), T_world_base, rgb8, depth_mm, view.instance)
-            agent.append(_agent_entry(t, T_world_base, room_names[frame_rooms[i]] if frame_rooms[i] >= 0 else None))
+            rgb8, depth_mm = world.sensor_images(i, view)
+            visibility.add(frame_times[i], view.instance)
+            T_world_base = world.T_world_base(i)
+            rec.write_frame(stamp_ns(sim, frame_times[i]), T_world_base, rgb8, depth_mm, view.instance)
+            agent.append(_agent_entry(frame_times[i], T_world_base, world.room_name(i)))
 
     gt = build_ground_truth(scene=scene, person=person, agent=agent, frame_times=frame_times, visibility=visibility,
-                            events=events, intrinsics=_intrinsics_dict(intr), camera=_camera_dict(sim),
+                            events=world.events, intrinsics=_intrinsics_dict(world.intrinsics),
+                            camera=_camera_dict(sim),
                             topics=_topic_table(True), seed=sim.seed, time_origin_ns=sim.time_origin_ns,
                             rate_hz=sim.rate_hz, producer=_producer(), config_hash=chash)
     questions = generate_questions(gt, sim.questions_per_type, sim.seed)
@@ -347,7 +242,7 @@ def run_mesh_sim(out_dir: Path, sim: SimConfig, force: bool = False,
     agent poses only (base_link = camera pose composed with the inverse camera mount).
     """
     from daaam_cli.sim.ground_truth import FORMAT, SCHEMA_VERSION
-    from daaam_cli.sim.render import GeometrySet, pixel_directions, render, to_sensor_images
+    from daaam_cli.sim.render import GeometrySet, pixel_directions, render
 
     if not sim.mesh_path or not sim.trajectory_path:
         raise ConfigError("mesh rendering needs both sim.mesh_path and sim.trajectory_path (--mesh and --trajectory)")
@@ -370,7 +265,7 @@ def run_mesh_sim(out_dir: Path, sim: SimConfig, force: bool = False,
     agent = []
     t_render = 0.0
     meta = {"seed": str(sim.seed), "config_hash": chash, "mesh": mesh_path.name, "trajectory": traj_path.name}
-    with topics.RecordingWriter(out_dir / RECORDING, intr, sim.compression, with_instance=False, metadata=meta,
+    with RecordingWriter(out_dir / RECORDING, intr, sim.compression, with_instance=False, metadata=meta,
                                 library=f"daaam-sim/{__version__}") as rec:
         rec.write_static_transforms(sim.time_origin_ns, static_transforms(sim))
         for i in _progress(range(len(poses)), len(poses), progress):
@@ -378,11 +273,9 @@ def run_mesh_sim(out_dir: Path, sim: SimConfig, force: bool = False,
             r0 = time.perf_counter()
             view = render(geo, T_world_cam, intr, dirs, sim.ambient)
             t_render += time.perf_counter() - r0
-            frame_rng = np.random.default_rng(np.random.SeedSequence([sim.seed, 1, i]))
-            rgb8, depth_mm = to_sensor_images(view, sim.min_depth_m, sim.max_depth_m, sim.depth_noise_base_m,
-                                              sim.depth_noise_scale, sim.depth_dropout, sim.rgb_noise, frame_rng)
+            rgb8, depth_mm = sensor_images(sim, i, view)
             T_world_base = T_world_cam @ T_cam_base
-            rec.write_frame(sim.time_origin_ns + round(frame_times[i] * 1e9), T_world_base, rgb8, depth_mm)
+            rec.write_frame(stamp_ns(sim, frame_times[i]), T_world_base, rgb8, depth_mm)
             agent.append(_agent_entry(frame_times[i], T_world_base, None))
     gt = {
         "format": FORMAT, "schema_version": SCHEMA_VERSION, "producer": _producer(), "config_hash": chash,

@@ -283,7 +283,7 @@ class Walk:
 
     @property
     def length(self) -> float:
-        return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(self.points_xy, self.points_xy[1:])))
+        return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(self.points_xy, self.points_xy[1:], strict=False)))
 
     @property
     def t1(self) -> float:
@@ -295,7 +295,7 @@ class Walk:
             return None
         d = (t_s - self.t0) * self.speed
         walked = d
-        for a, b in zip(self.points_xy, self.points_xy[1:]):
+        for a, b in zip(self.points_xy, self.points_xy[1:], strict=False):
             seg = math.hypot(b[0] - a[0], b[1] - a[1])
             if d <= seg or b == self.points_xy[-1]:
                 u = min(d / seg, 1.0) if seg > 0 else 1.0

@@ -19,18 +19,17 @@ import numpy as np
 
 from daaam_cli.core.geometry import matrix_to_quat_wxyz
 from daaam_cli.core.types import CameraIntrinsics
-
-TOPIC_COLOR = "/camera/color/image_raw"
-TOPIC_DEPTH = "/camera/depth/image_rect_raw"
-TOPIC_INFO = "/camera/color/camera_info"
-TOPIC_INSTANCE = "/camera/instance/image_raw"
-TOPIC_TF = "/tf"
-TOPIC_TF_STATIC = "/tf_static"
-
-WORLD_FRAME = "world"
-BASE_FRAME = "base_link"
-CAMERA_LINK_FRAME = "camera_link"
-OPTICAL_FRAME = "camera_color_optical_frame"
+from daaam_cli.sim.names import (
+    BASE_FRAME,
+    OPTICAL_FRAME,
+    TOPIC_COLOR,
+    TOPIC_DEPTH,
+    TOPIC_INFO,
+    TOPIC_INSTANCE,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
+    WORLD_FRAME,
+)
 
 _QOS = """- history: 3
   depth: {depth}

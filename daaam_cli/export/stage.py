@@ -1,0 +1,55 @@
+"""Wiring of the export stage: the run's scene graph → files people open, in RUN/export/."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.artifacts import layout
+from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
+from daaam_cli.artifacts.scene_graph_io import load_scene_graph
+from daaam_cli.errors import ConfigError
+from daaam_cli.export import formats as fmt
+
+
+def background_points(run: RunDir, max_points: int = 200_000) -> np.ndarray | None:
+    path = run / layout.MAP_BACKGROUND_MESH
+    if not path.is_file():
+        return None
+    import open3d as o3d
+
+    mesh = o3d.io.read_triangle_mesh(str(path))
+    pts = np.asarray(mesh.vertices)
+    if len(pts) > max_points:
+        pts = pts[:: len(pts) // max_points + 1]
+    return pts
+
+
+def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force: bool = False) -> StageOutcome:
+    run = RunDir(run_path)
+    rec = run.require_stage("cluster")
+    chosen = list(dict.fromkeys(formats or cfg.export.formats))
+    unknown = [f for f in chosen if f not in fmt.FORMATS]
+    if unknown:
+        raise ConfigError(f"unknown export format(s) {', '.join(unknown)}; choose from {', '.join(fmt.FORMATS)}")
+    outputs = [f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}" for f in chosen]
+    fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, rec.get("fingerprint"))
+
+    def body() -> dict[str, Any]:
+        graph = load_scene_graph(run.path)
+        written = {}
+        for f in chosen:
+            dest = run / f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}"
+            if f == "json":
+                fmt.write_json(graph, dest, with_features=cfg.export.json_features)
+            elif f == "png":
+                fmt.write_png(graph, dest, background_xyz=background_points(run))
+            else:
+                fmt.WRITERS[f](graph, dest)
+            written[f] = str(dest)
+        return {"files": written, "objects": len(graph.objects), "places": len(graph.places),
+                "regions": len(graph.regions)}
+
+    return run.run_stage("export", fingerprint, outputs, body, force=force)

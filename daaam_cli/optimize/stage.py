@@ -1,0 +1,175 @@
+"""Wiring of the optimize stage: map + describe artifacts → factor graph → reconciliation.
+
+Output ``optimize/objects.json`` (format ``daaam.optimize.objects``): the reconciled
+objects with positions corrected by the factor graph, description histories, timelines
+and trajectories, plus the optimised agent poses.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.artifacts import layout
+from daaam_cli.artifacts.atomic import write_json_atomic
+from daaam_cli.artifacts.parquet_io import read_header, read_table
+from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
+from daaam_cli.configuration import config_hash
+from daaam_cli.core.geometry import invert_T
+
+FORMAT = "daaam.optimize.objects"
+SCHEMA_VERSION = "1.0"
+
+
+def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, float]]:
+    """Join sorted observation times into [start, end] intervals (gaps > ``gap_s`` split)."""
+    t = np.sort(np.asarray(t_s, dtype=np.float64))
+    if t.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(t) > gap_s)
+    starts = np.r_[0, cuts + 1]
+    ends = np.r_[cuts, t.size - 1]
+    return [(float(t[s]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
+
+
+def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
+    from daaam_cli.artifacts import map_tables as mt
+    from daaam_cli.describe import stage as ds
+    from daaam_cli.optimize.factor_graph import FactorGraphConfigValues, Observation, optimize
+    from daaam_cli.optimize.reconcile import FragmentRecord, ReconcileParams, reconcile
+
+    run = RunDir(run_path)
+    rec = run.require_stage("describe")
+    section_hash = config_hash(cfg.optimize)
+    fingerprint = fingerprint_of("optimize", section_hash, rec.get("fingerprint"))
+    oc = cfg.optimize
+
+    def body() -> dict[str, Any]:
+        t0 = time.perf_counter()
+        m = ds.load_map(run)
+        obs, frags, traj = m["obs"], m["frags"], m["traj"]
+        desc = read_table(run / layout.DESCRIBE_DESCRIPTIONS, ds.DESC_FORMAT, ds.MAJOR)
+        feature_models = read_header(run / layout.DESCRIBE_DESCRIPTIONS).extra.get("feature_models", {})
+        traj_frames = np.asarray(traj.column("frame_index").to_pylist())
+        traj_stamps = np.asarray(traj.column("stamp_ns").to_pylist(), dtype=np.int64)
+        traj_T = np.asarray(traj.column("T_world_cam").to_pylist(), dtype=np.float64).reshape(-1, 4, 4)
+        origin_ns = int(traj_stamps.min()) if len(traj_stamps) else 0
+
+        def sec(ns: Any) -> np.ndarray:
+            return (np.asarray(ns, dtype=np.int64) - origin_ns) / 1e9
+
+        frag_ids = np.asarray(frags.column("fragment_id").to_pylist())
+        dynamic = np.asarray(frags.column("dynamic").to_pylist(), dtype=bool)
+        centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+        bmin = np.asarray(frags.column("bbox_min_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+        bmax = np.asarray(frags.column("bbox_max_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+        obs_frame = np.asarray(obs.column("frame_index").to_pylist())
+        obs_frag = np.asarray(obs.column("fragment_id").to_pylist())
+        obs_stamp = np.asarray(obs.column("stamp_ns").to_pylist(), dtype=np.int64)
+        obs_c = np.asarray(obs.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+
+        # -- factor graph: static fragments as landmarks at their mean observation centroid --
+        stride = max(1, oc.pose_stride)
+        keep = np.arange(0, len(traj_frames), stride)
+        pose_of_frame = {int(traj_frames[k]): n for n, k in enumerate(keep)}
+        index_of = {int(f): k for k, f in enumerate(frag_ids)}
+        static_idx = [k for k in range(len(frag_ids)) if not dynamic[k]]
+        lm_of = {k: n for n, k in enumerate(static_idx)}
+        init = np.zeros((len(static_idx), 3))
+        observations: list[Observation] = []
+        for n, k in enumerate(static_idx):
+            rows = np.flatnonzero((obs_frag == frag_ids[k]) & np.isfinite(obs_c).all(axis=1))
+            init[n] = obs_c[rows].mean(axis=0) if rows.size else centroids[k]
+            for r in rows:
+                pose = pose_of_frame.get(int(obs_frame[r]))
+                if pose is None:
+                    continue
+                T_cam_world = invert_T(traj_T[keep[pose]])
+                p_cam = T_cam_world[:3, :3] @ obs_c[r] + T_cam_world[:3, 3]
+                observations.append(Observation(pose, lm_of[k], p_cam))
+        delta = np.zeros((len(frag_ids), 3))
+        fg_info: dict[str, Any] = {"enabled": bool(oc.enabled)}
+        poses_opt = traj_T[keep]
+        if oc.enabled and len(keep):
+            values = FactorGraphConfigValues(oc.prior_rot_sigma_rad, oc.prior_trans_sigma_m, oc.odom_rot_sigma_rad,
+                                             oc.odom_trans_sigma_m, oc.obs_bearing_sigma_rad, oc.obs_range_sigma_m,
+                                             oc.huber_k, oc.max_iterations)
+            res = optimize(traj_T[keep], init, observations, values)
+            poses_opt = res.T_world_cam
+            for n, k in enumerate(static_idx):
+                delta[k] = res.landmarks_xyz[n] - init[n]
+            fg_info.update(poses=int(len(keep)), landmarks=len(static_idx), factors=res.num_factors,
+                           observations=len(observations), initial_error=res.initial_error,
+                           final_error=res.final_error, iterations=res.iterations,
+                           median_shift_m=float(np.median(np.linalg.norm(delta[static_idx], axis=1)))
+                           if static_idx else 0.0)
+        t_fg = time.perf_counter()
+
+        # -- reconciliation --------------------------------------------------------------------
+        d_frag = np.asarray(desc.column("fragment_id").to_pylist())
+        d_text = desc.column("text").to_pylist()
+        d_s = sec(desc.column("window_start_ns").to_pylist())
+        d_e = sec(desc.column("window_end_ns").to_pylist())
+        d_feat = desc.column("feature").to_pylist()
+        records = []
+        for k, fid in enumerate(frag_ids):
+            rows = np.flatnonzero(d_frag == fid)
+            feats = [np.asarray(d_feat[r], dtype=np.float64) for r in rows]
+            feature = None
+            if feats:
+                feature = np.mean(feats, axis=0)
+                feature /= max(np.linalg.norm(feature), 1e-12)
+            orow = np.flatnonzero(obs_frag == fid)
+            t_obs = sec(obs_stamp[orow])
+            traj_rows = []
+            if dynamic[k]:
+                ts = frags.column("trajectory_stamp_ns")[k].as_py() or []
+                xyz = np.asarray(frags.column("trajectory_xyz")[k].as_py() or [], dtype=np.float64).reshape(-1, 3)
+                traj_rows = [(float(t), *map(float, p)) for t, p in zip(sec(ts), xyz, strict=True)]
+            records.append(FragmentRecord(
+                fragment_id=int(fid), centroid_xyz=centroids[k] + delta[k], bbox_min_xyz=bmin[k] + delta[k],
+                bbox_max_xyz=bmax[k] + delta[k], frames=np.unique(obs_frame[orow]), feature=feature,
+                descriptions=[(d_text[r], float(d_s[r]), float(d_e[r])) for r in rows],
+                timeline=intervals_from_stamps(t_obs, oc.timeline_gap_s),
+                first_seen_s=float(t_obs.min()) if t_obs.size else 0.0,
+                last_seen_s=float(t_obs.max()) if t_obs.size else 0.0,
+                num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows))
+        params = ReconcileParams(oc.min_cosine, oc.overlap_factor, oc.min_merge_distance_m, oc.min_box_iou,
+                                 oc.max_size_ratio)
+        merged = reconcile(records, params)
+        gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
+        t_rec = time.perf_counter()
+        objects = [{
+            "id": n,
+            "fragment_ids": o.fragment_ids,
+            "position_xyz": o.centroid_xyz.tolist(),
+            "bbox_min_xyz": o.bbox_min_xyz.tolist(),
+            "bbox_max_xyz": o.bbox_max_xyz.tolist(),
+            "history": [{"description": t, "start_s": s, "end_s": e} for t, s, e in o.history],
+            "observation_timeline": [[s, e] for s, e in o.timeline],
+            "first_seen_s": o.first_seen_s,
+            "last_seen_s": o.last_seen_s,
+            "num_observations": o.num_observations,
+            "dynamic": o.dynamic,
+            "trajectory": [list(r) for r in o.trajectory],
+            "feature": None if o.feature is None else np.asarray(o.feature).tolist(),
+            "gt_ids": sorted({gt_ids[f] for f in o.fragment_ids if gt_ids.get(f, -1) >= 0}),
+        } for n, o in enumerate(merged)]
+        t_s = sec(traj_stamps[keep])
+        out = {"format": FORMAT, "schema_version": SCHEMA_VERSION, "time_origin_ns": origin_ns,
+               "feature_models": feature_models, "objects": objects,
+               "agent": [{"t_s": float(t), "T_world_cam": T.ravel().tolist()} for t, T in zip(t_s, poses_opt,
+                                                                                            strict=True)]}
+        write_json_atomic(run / layout.OPTIMIZE_OBJECTS, out)
+        summary = {"fragments": int(len(frag_ids)), "objects": len(objects),
+                   "merged_fragments": int(len(frag_ids) - len(objects)),
+                   "dynamic_objects": sum(o["dynamic"] for o in objects), "factor_graph": fg_info,
+                   "timings_s": {"factor_graph": round(t_fg - t0, 3), "reconcile": round(t_rec - t_fg, 3)}}
+        write_json_atomic(run / layout.OPTIMIZE_SUMMARY, summary)
+        return summary
+
+    return run.run_stage("optimize", fingerprint, [layout.OPTIMIZE_OBJECTS, layout.OPTIMIZE_SUMMARY], body,
+                         force=force)

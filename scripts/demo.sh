@@ -1,15 +1,25 @@
 #!/usr/bin/env bash
-# The demo: simulate the embedded default input and run the pipeline stages on it.
+# The demo: simulate the embedded default input (a small apartment recorded by a robot) and
+# run the whole pipeline on it, then query the memory a little.
 set -euo pipefail
 OUT=${1:-demo_out}
 BIN=.venv/bin
 mkdir -p "$OUT"
-echo "== daaam sim (apartment preset) → $OUT/sim"
+echo "== daaam sim: rendering the default recording (apartment preset) → $OUT/sim"
 $BIN/daaam sim --out "$OUT/sim" --preset apartment --seed 1
-echo "== daaam ingest → $OUT/run"
-$BIN/daaam ingest "$OUT/sim/recording.mcap" --out "$OUT/run"
+echo
+echo "== daaam run: ingest → map → describe → optimize → cluster → export → $OUT/run"
+$BIN/daaam run "$OUT/sim/recording.mcap" --out "$OUT/run"
+echo
+echo "== daaam search: \"a red chair\""
+$BIN/daaam search "$OUT/run" "a red chair" --top-k 5
+echo
+echo "== daaam eval memory: the memory against the simulator's ground truth"
+$BIN/daaam eval memory "$OUT/run" --ground-truth "$OUT/sim/ground_truth.json"
 echo
 echo "Outputs:"
-echo "  recording:     $OUT/sim/recording.mcap (ground truth: $OUT/sim/ground_truth.json, questions: $OUT/sim/questions.json)"
-echo "  frames:        $OUT/run/ingest/frames.parquet"
-echo "  run ledger:    $OUT/run/run.json"
+echo "  recording:      $OUT/sim/recording.mcap (ground truth $OUT/sim/ground_truth.json, questions $OUT/sim/questions.json)"
+echo "  scene graph:    $OUT/run/export/scene_graph.json (+ .graphml, .sparkdsg.json)"
+echo "  picture:        $OUT/run/export/scene_graph.png"
+echo "  memory metrics: $OUT/run/eval/memory.json"
+echo "  run ledger:     $OUT/run/run.json"

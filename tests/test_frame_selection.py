@@ -261,6 +261,8 @@ def test_input_validation():
         select_frames(np.ones((2, 2), dtype=bool), np.ones((2, 2)), solver="gurobi")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="finite"):
         select_frames(np.ones((2, 2), dtype=bool), np.array([[0.5, np.nan], [0.1, 0.2]]))
+    with pytest.raises(ValueError, match="lie in"):
+        select_frames(np.ones((2, 2), dtype=bool), np.full((2, 2), 1e7))
     # Non-finite quality where nothing is visible is ignored; 0/1 integers are accepted.
     result = select_frames(np.array([[1, 0], [0, 1]]), np.array([[0.5, np.nan], [np.inf, 0.2]]), slack=0)
     assert result.objective == pytest.approx(0.7)
@@ -386,3 +388,19 @@ def test_time_limit_of_the_cvxpy_route_still_returns_a_feasible_selection():
     check_feasible(result, visible, quality, 1)
     assert result.status in ("time_limit", "optimal")
     assert result.gap >= 0.0
+
+
+def test_highs_banner_stays_out_of_stdout():
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from daaam_cli.describe.frame_selection import select_frames\n"
+        "rng = np.random.default_rng(0)\n"
+        "r = select_frames(rng.random((12, 15)) < 0.4, rng.random((12, 15)), mip_rel_gap=0)\n"
+        "print('method', r.method)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "HiGHS" not in out
+    assert out.startswith("method ")

@@ -57,6 +57,9 @@ and as the benchmark baseline.
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable
@@ -73,6 +76,9 @@ _NEG = -1.0e6
 """Value of "cannot serve" in the core matrix: dwarfs any sum of qualities in [0, 1]."""
 
 _TOL = 1.0e-9
+
+_MAX_QUALITY = 1.0e3
+"""Largest accepted |quality|: keeps the ``_NEG`` sentinels far below any real sum."""
 
 
 @dataclass(frozen=True)
@@ -260,6 +266,8 @@ def _validate(
         vis = vis.astype(bool)
     if not np.isfinite(q[vis]).all():
         raise ValueError("quality must be finite wherever visible is true")
+    if vis.any() and np.abs(q[vis]).max() > _MAX_QUALITY:
+        raise ValueError(f"quality must lie in [-{_MAX_QUALITY:g}, {_MAX_QUALITY:g}] (view qualities are in [0, 1])")
     if isinstance(slack, bool) or int(slack) != slack or slack < 0:
         raise ValueError(f"slack must be a non-negative integer, got {slack!r}")
     if not time_limit_s > 0:
@@ -548,13 +556,13 @@ def _time_dp(vis: np.ndarray, q: np.ndarray, p: int) -> _TimeDP:
     valid = np.arange(n + 1)[:, None] <= np.arange(n + 1)[None, :]  # s = a − 1 < t
     w_low = np.where(valid & (w_low > big / 2), w_low, -np.inf)
     w_up = np.where(valid & (w_up > big / 2), w_up, -np.inf)
-    later = np.arange(n)[:, None] < np.arange(n)[None, :]  # [s, t]: s before t
 
+    # w[1:, :n][s, t] is the pair (s, t) of real frames; it is −∞ unless s < t.
     def forward(w: np.ndarray, keep_back: bool) -> tuple[list[np.ndarray], np.ndarray]:
         f = [w[0, :n]]  # f[k − 1][t]: best with k frames, the last at t (fragments with peak < t)
         back = np.zeros((p + 1, n), dtype=np.int64)
         for k in range(2, p + 1):
-            cand = np.where(later, f[-1][:, None] + w[1:, :n], -np.inf)
+            cand = f[-1][:, None] + w[1:, :n]
             if keep_back:
                 back[k] = np.argmax(cand, axis=0)
                 f.append(cand[back[k], np.arange(n)])
@@ -575,7 +583,7 @@ def _time_dp(vis: np.ndarray, q: np.ndarray, p: int) -> _TimeDP:
     f_up, _ = forward(w_up, keep_back=False)
     g_up = [w_up[1:, n]]  # g_up[k − 1][s]: best with k frames, the first at s (peak ≥ s)
     for _ in range(2, p + 1):
-        g_up.append(np.where(later, w_up[1:, :n] + g_up[-1][None, :], -np.inf).max(axis=1))
+        g_up.append((w_up[1:, :n] + g_up[-1][None, :]).max(axis=1))
     upper_with = np.full(n, -np.inf)
     for k in range(1, p + 1):
         upper_with = np.maximum(upper_with, f_up[k - 1] + g_up[p - k])
@@ -596,6 +604,38 @@ def _lagrangian_bound(core: _Core, lam: np.ndarray) -> tuple[float, np.ndarray]:
     rho = core.linear + np.maximum(core.M - lam[None, :], 0.0) @ core.weight
     top = np.sort(rho)[::-1][: core.p].sum()
     return core.const + float(core.weight @ lam) + float(top), rho
+
+
+_BANNER_LOCK = threading.Lock()
+_banner_shown = False
+
+
+def _new_highs() -> Any:
+    """A ``highspy.Highs`` without the copyright banner HiGHS prints on stdout once per process.
+
+    The banner comes from the C++ constructor before any option can be set; it would land in
+    the middle of the CLI's output (and in piped JSON), so the first construction runs with
+    file descriptor 1 pointed at /dev/null.
+    """
+    global _banner_shown
+    import highspy
+
+    with _BANNER_LOCK:
+        if _banner_shown:
+            return highspy.Highs()
+        _banner_shown = True
+        try:
+            sys.stdout.flush()
+            saved = os.dup(1)
+        except (OSError, ValueError, AttributeError):
+            return highspy.Highs()
+        try:
+            with open(os.devnull, "w") as devnull:
+                os.dup2(devnull.fileno(), 1)
+                return highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 class _FacilityModel:
@@ -658,9 +698,7 @@ class _FacilityModel:
         self.n_y = ne
 
     def _highs(self, threads: int, time_limit_s: float) -> Any:
-        import highspy
-
-        h = highspy.Highs()
+        h = _new_highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", int(threads))
         h.setOptionValue("time_limit", float(max(time_limit_s, 1e-3)))
@@ -859,6 +897,8 @@ def _solve_cvxpy(
 ) -> FrameSelection:
     """The authors' plain model of eq. (2), every (frame, fragment) pair a boolean."""
     import cvxpy as cp
+
+    _new_highs()  # cvxpy builds its own Highs: take the once-per-process banner out of stdout first
 
     n, m = vis.shape
     x = cp.Variable(n, boolean=True)

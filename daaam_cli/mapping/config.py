@@ -27,8 +27,9 @@ class SegmenterConfig:
         "World up direction (e.g. −gravity from ingest); None: estimated online from the camera "
         "poses and the dominant horizontal planes."))
     # geometric backend
-    work_scale: float = field(default=0.5, metadata=doc(
-        "geometric: internal resolution as a fraction of the input (0.5 → 320×240 for 640×480)."))
+    work_width_px: int = field(default=320, metadata=doc(
+        "geometric: width of the internal working image (320×240 for 640×480 input; never "
+        "upsampled); normals and planes use half of it."))
     max_depth_m: float = field(default=6.0, metadata=doc(
         "geometric: depth beyond this range is treated as invalid (too noisy to segment)."))
     depth_edge_abs_m: float = field(default=0.025, metadata=doc(

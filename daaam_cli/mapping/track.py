@@ -153,7 +153,7 @@ class _Track:
     mask_area_grid: float = 0.0
     truncated: bool = False  # the last mask touched the image border: the object may be larger
     warped_mask: GridMask | None = field(default=None, repr=False)
-    visible: bool = True
+    view: str = "visible"  # this frame: visible, occluded (hidden behind nearer depth) or out (of view)
 
     def box_xyxy(self) -> np.ndarray:
         x, y, w, h = self.mean[:4]
@@ -234,7 +234,7 @@ class Tracker:
             if t.lost:
                 t.mean[6:8] = 0.0  # as ByteTrack: a lost track's size stops changing
             t.mean, t.cov = self.kf.predict(t.mean, t.cov)
-            t.warped_mask, t.visible = None, True
+            t.warped_mask, t.view = None, "visible"
         # project every track's points into the previous and the current camera at once
         warp = [t for t in self._tracks if len(t.points_world) >= 3]
         if warp:
@@ -363,13 +363,13 @@ class Tracker:
         gv = np.floor(uv[:, 1] / stride + 0.5).astype(np.int64)
         inside = front & (gu >= 0) & (gu < gw) & (gv >= 0) & (gv < gh)
         if inside.sum() < max(3, 0.05 * len(z)):
-            t.visible = False  # out of view: nothing to match this frame
+            t.view = "out"  # its known part is out of view; only the 3D overlap can match it
             return
         gu, gv, zi = gu[inside], gv[inside], z[inside]
         d = depth_g[gv, gu]
         occluded = (d > 0) & (d < zi - (0.1 + 0.05 * zi))
         if occluded.mean() > c.occluded_fraction:
-            t.visible = False
+            t.view = "occluded"
             return
         gu, gv = gu[~occluded], gv[~occluded]
         # the kept points are a subsample of the mask: close the gaps between them
@@ -416,15 +416,25 @@ class Tracker:
                     # more of a border-cut object comes into view: the old part lies inside the new mask
                     m_sim = max(m_sim, _CONTAINMENT_WEIGHT * inter / max(wm.area, 1))
                 sim[i, j] += w * m_sim
-        cost = 1.0 - sim
         # 3D consistency: the segment's centroid must lie near the track's last centroid
         tc = np.array([t.centroid_xyz for t in tracks])
         dc = np.array([d.centroid_xyz for d in sel])
         dist = np.linalg.norm(tc[:, None, :] - dc[None, :, :], axis=-1)
         extent = np.maximum(np.array([t.extent_m for t in tracks])[:, None], np.array([d.extent_m for d in sel])[None, :])
         gate = c.centroid_gate_m + c.centroid_gate_extent * extent
-        cost[np.isfinite(dist) & (dist > gate)] = _INF
-        cost[[i for i, t in enumerate(tracks) if not t.visible]] = _INF
+        far = np.isfinite(dist) & (dist > gate)
+        # at the image border the seen parts of an object change: compare the surfaces in 3D
+        for i, t in enumerate(tracks):
+            if t.view == "out":
+                sim[i] = 0.0
+            if t.view == "occluded" or len(t.points_world) < 3:
+                continue
+            for j, d in enumerate(sel):
+                if d.truncated and sim[i, j] < 0.5 and not far[i, j] and len(d.points_world):
+                    sim[i, j] = max(sim[i, j], _CONTAINMENT_WEIGHT * self._overlap_3d(t, d))
+        cost = 1.0 - sim
+        cost[far] = _INF
+        cost[[i for i, t in enumerate(tracks) if t.view == "occluded"]] = _INF
         cost[cost > thresh] = _INF
         r_idx, c_idx = linear_sum_assignment(cost)
         pairs = [(int(r), det_idx[int(k)]) for r, k in zip(r_idx, c_idx, strict=True) if cost[r, k] < _INF]
@@ -432,6 +442,15 @@ class Tracker:
         matched_d = {int(k) for r, k in zip(r_idx, c_idx, strict=True) if cost[r, k] < _INF}
         return (pairs, [i for i in range(len(tracks)) if i not in matched_t],
                 [j for j in range(len(det_idx)) if j not in matched_d])
+
+    @staticmethod
+    def _overlap_3d(t: _Track, d: _Detection) -> float:
+        """Fraction of the segment's world points near the track's points (surface overlap)."""
+        from scipy.spatial import cKDTree
+
+        radius = max(0.04, 0.1 * t.extent_m)
+        dist, _ = cKDTree(t.points_world).query(d.points_world, k=1, distance_upper_bound=radius)
+        return float(np.isfinite(dist).mean())
 
     def _update(self, t: _Track, det: _Detection, frame_index: int) -> None:
         t.mean, t.cov = self.kf.update(t.mean, t.cov, _xyxy_to_xywh(det.segment.box_xyxy))

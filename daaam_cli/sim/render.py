@@ -3,9 +3,10 @@
 Rays go through pixel centres (OpenCV convention) with camera-frame directions
 ``((u - cx) / fx, (v - cy) / fy, 1)``, so the hit distance ``t_hit`` *is* the z-depth.
 Colour is Lambertian in linear light: ``albedo * (ambient + (1 - ambient) * max(0, n . light))``
-with the normal turned towards the camera, then sRGB-encoded; so shading scales an object's
-linear RGB and keeps its hue. Meshes that carry their own lighting (Replica) show their
-interpolated vertex colours instead.
+on the side of each (flat) triangle that faces the camera, then sRGB-encoded; so shading scales
+an object's linear RGB and keeps its hue. With flat triangles the shaded colour is a property of
+(triangle, side): it is computed per triangle, and a pixel only looks its triangle up. Meshes
+that carry their own lighting (Replica) show their interpolated vertex colours instead.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def linear_to_srgb(c: np.ndarray) -> np.ndarray:
 
 @dataclass
 class Rendered:
-    """``rgb`` (H, W, 3) float32 in [0, 1]; ``depth_m`` (H, W) float32 z-depth, inf where nothing was hit;
+    """``rgb`` (H, W, 3) uint8 sRGB; ``depth_m`` (H, W) float32 z-depth, inf where nothing was hit;
     ``instance`` (H, W) uint16 object id (0 = background or nothing)."""
 
     rgb: np.ndarray
@@ -61,9 +62,6 @@ class GeometrySet:
         self.scene = o3d.t.geometry.RaycastingScene()
         self.instance_of_geometry = np.zeros(len(meshes), dtype=np.uint16)
         offsets = np.zeros(len(meshes) + 1, dtype=np.int64)
-        colours = []
-        self.vertex_rgb = None
-        self.triangles_all = None
         for i, (mesh, instance_id) in enumerate(meshes):
             gid = self.scene.add_triangles(
                 o3d.core.Tensor(np.ascontiguousarray(mesh.vertices_xyz, dtype=np.float32)),
@@ -71,24 +69,50 @@ class GeometrySet:
             assert gid == i
             self.instance_of_geometry[i] = instance_id
             offsets[i + 1] = offsets[i] + len(mesh.triangles)
-            colours.append(mesh.triangle_rgb)
         self.triangle_offset = offsets
-        # albedo in linear light, per triangle
-        self.triangle_rgb = (srgb_to_linear(np.concatenate(colours) / 255.0).astype(np.float32) if colours
-                             else np.zeros((0, 3), np.float32))
+        self.vertices = [np.asarray(m.vertices_xyz, dtype=np.float64) for m, _ in meshes]
+        self.vertex_rgb = None
+        self.triangles_all = None
         if vertex_rgb is not None:
             # one mesh with vertex colours (a scanned scene): keep what barycentric interpolation needs
             assert len(meshes) == 1 and vertex_rgb[0] is not None
             self.vertex_rgb = np.asarray(vertex_rgb[0], dtype=np.float32)
             self.triangles_all = np.asarray(meshes[0][0].triangles, dtype=np.int64)
-        self.vertices = [np.asarray(m.vertices_xyz, dtype=np.float64) for m, _ in meshes]
+            return
+        corners = [m.vertices_xyz[m.triangles] for m, _ in meshes]  # (T, 3, 3) each
+        tri = np.concatenate(corners) if corners else np.zeros((0, 3, 3))
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        self.triangle_normal = n
+        self.triangle_point = tri[:, 0].copy()
+        rgb = np.concatenate([m.triangle_rgb for m, _ in meshes]) if meshes else np.zeros((0, 3))
+        self.albedo_linear = srgb_to_linear(rgb / 255.0)
+        self._lit: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def lit_colours(self, ambient: float) -> tuple[np.ndarray, np.ndarray]:
+        """sRGB uint8 (T, 3) of every triangle seen from the +normal side and from the -normal side."""
+        if ambient not in self._lit:
+            nl = self.triangle_normal @ LIGHT_DIR
+            out = []
+            for side in (1.0, -1.0):
+                shade = ambient + (1.0 - ambient) * np.clip(side * nl, 0.0, 1.0)
+                srgb = linear_to_srgb(self.albedo_linear * shade[:, None])
+                out.append(np.clip(np.rint(srgb * 255.0), 0, 255).astype(np.uint8))
+            self._lit = {ambient: (out[0], out[1])}
+        return self._lit[ambient]
+
+    def frame_colours(self, origin_xyz: np.ndarray, ambient: float) -> np.ndarray:
+        """(T, 3) uint8: each triangle's colour on the side that faces ``origin_xyz``."""
+        pos, neg = self.lit_colours(ambient)
+        facing = np.einsum("ij,ij->i", np.asarray(origin_xyz, np.float64) - self.triangle_point,
+                           self.triangle_normal) >= 0.0
+        return np.where(facing[:, None], pos, neg)
 
     def cast(self, rays: np.ndarray) -> dict[str, np.ndarray]:
         import open3d as o3d
 
         out = self.scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, dtype=np.float32)))
-        return {k: out[k].numpy() for k in ("t_hit", "geometry_ids", "primitive_ids", "primitive_normals",
-                                             "primitive_uvs")}
+        return {k: out[k].numpy() for k in ("t_hit", "geometry_ids", "primitive_ids", "primitive_uvs")}
 
 
 def pixel_directions(intr: CameraIntrinsics) -> np.ndarray:
@@ -106,40 +130,36 @@ def make_rays(T_world_cam: np.ndarray, dirs_cam: np.ndarray) -> np.ndarray:
     return np.concatenate([origin, dirs_world], axis=1)
 
 
-def _shade(hit: dict[str, np.ndarray], geo: GeometrySet, dirs_world: np.ndarray, ambient: float) -> np.ndarray:
-    """(N, 3) float32 sRGB colours in [0, 1] of hit rays (every ray in ``hit`` must have hit ``geo``)."""
+def _shade(hit: dict[str, np.ndarray], geo: GeometrySet, origin_xyz: np.ndarray, ambient: float) -> np.ndarray:
+    """(N, 3) uint8 sRGB colours of hit rays (every ray in ``hit`` must have hit ``geo``)."""
     prim = hit["primitive_ids"].astype(np.int64)
     if geo.vertex_rgb is not None:
         corners = np.take(geo.triangles_all, prim, axis=0)
         uv = hit["primitive_uvs"]
         w0 = 1.0 - uv[:, 0] - uv[:, 1]
-        return (w0[:, None] * np.take(geo.vertex_rgb, corners[:, 0], axis=0)
-                + uv[:, :1] * np.take(geo.vertex_rgb, corners[:, 1], axis=0)
-                + uv[:, 1:] * np.take(geo.vertex_rgb, corners[:, 2], axis=0))
+        rgb = (w0[:, None] * np.take(geo.vertex_rgb, corners[:, 0], axis=0)
+               + uv[:, :1] * np.take(geo.vertex_rgb, corners[:, 1], axis=0)
+               + uv[:, 1:] * np.take(geo.vertex_rgb, corners[:, 2], axis=0))
+        return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
     tri = np.take(geo.triangle_offset, hit["geometry_ids"].astype(np.int64)) + prim
-    albedo = np.take(geo.triangle_rgb, tri, axis=0)
-    n = hit["primitive_normals"]
-    # the normal turned towards the camera: n' = -sign(n . d) n, so n' . light = -sign(n . d) (n . light)
-    toward = -np.sign(np.einsum("ij,ij->i", n, dirs_world))
-    lambert = np.clip(toward * (n @ LIGHT_DIR.astype(np.float32)), 0.0, 1.0)
-    return linear_to_srgb(albedo * (ambient + (1.0 - ambient) * lambert)[:, None])
+    return np.take(geo.frame_colours(origin_xyz, ambient), tri, axis=0)
 
 
-def _compose(hit: dict[str, np.ndarray], geo: GeometrySet, dirs_world: np.ndarray, ambient: float
+def _compose(hit: dict[str, np.ndarray], geo: GeometrySet, origin_xyz: np.ndarray, ambient: float
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(depth float32 with inf for misses, instance uint16, rgb float32) of a cast."""
+    """(depth float32 with inf for misses, instance uint16, rgb uint8) of a cast."""
     ok = hit["geometry_ids"] != INVALID_ID
     if ok.all():
         depth = hit["t_hit"]
         inst = np.take(geo.instance_of_geometry, hit["geometry_ids"].astype(np.int64))
-        return depth, inst, _shade(hit, geo, dirs_world, ambient)
+        return depth, inst, _shade(hit, geo, origin_xyz, ambient)
     depth = np.where(ok, hit["t_hit"], np.float32(np.inf)).astype(np.float32)
     inst = np.zeros(len(ok), dtype=np.uint16)
-    rgb = np.zeros((len(ok), 3), dtype=np.float32)
+    rgb = np.zeros((len(ok), 3), dtype=np.uint8)
     if ok.any():
         sub = {k: v[ok] for k, v in hit.items()}
         inst[ok] = np.take(geo.instance_of_geometry, sub["geometry_ids"].astype(np.int64))
-        rgb[ok] = _shade(sub, geo, dirs_world[ok], ambient)
+        rgb[ok] = _shade(sub, geo, origin_xyz, ambient)
     return depth, inst, rgb
 
 
@@ -147,8 +167,9 @@ def render(geo: GeometrySet, T_world_cam: np.ndarray, intr: CameraIntrinsics, di
            ambient: float = 0.35, dynamic: GeometrySet | None = None) -> Rendered:
     """Render one view of ``geo`` (plus ``dynamic`` geometry, cast only over its projected box)."""
     H, W = intr.height, intr.width
+    origin = np.asarray(T_world_cam[:3, 3], dtype=np.float64)
     rays = make_rays(T_world_cam, dirs_cam)
-    depth, inst, rgb = _compose(geo.cast(rays), geo, rays[:, 3:], ambient)
+    depth, inst, rgb = _compose(geo.cast(rays), geo, origin, ambient)
     if dynamic is not None:
         box = _projected_box(dynamic, T_world_cam, intr)
         if box is not None:
@@ -159,10 +180,9 @@ def render(geo: GeometrySet, T_world_cam: np.ndarray, intr: CameraIntrinsics, di
             if closer.any():
                 p = pix[closer]
                 sub = {k: v[closer] for k, v in dh.items()}
-                depth = depth.copy() if not depth.flags.writeable else depth
                 depth[p] = sub["t_hit"]
                 inst[p] = np.take(dynamic.instance_of_geometry, sub["geometry_ids"].astype(np.int64))
-                rgb[p] = _shade(sub, dynamic, rays[p, 3:], ambient)
+                rgb[p] = _shade(sub, dynamic, origin, ambient)
     return Rendered(rgb.reshape(H, W, 3), depth.reshape(H, W), inst.reshape(H, W))
 
 
@@ -190,10 +210,10 @@ def _projected_box(geo: GeometrySet, T_world_cam: np.ndarray, intr: CameraIntrin
 def to_sensor_images(r: Rendered, min_depth_m: float, max_depth_m: float, noise_base_m: float, noise_scale: float,
                      dropout: float, rgb_noise: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """(rgb uint8 (H, W, 3), depth uint16 millimetres with 0 = invalid) with the configured sensor noise."""
-    rgb = r.rgb * 255.0
+    rgb8 = r.rgb
     if rgb_noise > 0:
-        rgb = rgb + rng.normal(0.0, rgb_noise, rgb.shape).astype(np.float32)
-    rgb8 = np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
+        noisy = r.rgb.astype(np.float32) + rng.normal(0.0, rgb_noise, r.rgb.shape).astype(np.float32)
+        rgb8 = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
     z = r.depth_m.astype(np.float64)
     valid = np.isfinite(z) & (z >= min_depth_m) & (z <= max_depth_m)
     if noise_base_m > 0 or noise_scale > 0:

@@ -1,6 +1,6 @@
 """Default segmenter: geometric RGB-D segmentation on the CPU, with no learned weights.
 
-Per frame, at a reduced working resolution (``work_scale``, 320×240 for 640×480 input):
+Per frame, at a reduced working resolution (``work_width_px``, 320×240 for 640×480 input):
 
 1. Back-project the depth to camera-frame points; normals from smoothed point differences.
 2. Planes by normal-guided one-point RANSAC; each plane's inliers split into connected
@@ -119,8 +119,9 @@ class GeometricSegmenter:
         """Segments of one frame (call in frame order: the up direction and floor are tracked)."""
         c = self.config
         H, W = frame.depth_m.shape
-        w = max(16, int(round(W * c.work_scale)) // 2 * 2)
-        h = max(16, int(round(H * c.work_scale)) // 2 * 2)
+        scale = min(1.0, c.work_width_px / W)
+        w = max(16, int(round(W * scale)) // 2 * 2)
+        h = max(16, int(round(H * scale)) // 2 * 2)
         intr = frame.intrinsics
 
         def level(wl: int, hl: int) -> tuple[float, float, float, float]:
@@ -278,7 +279,7 @@ class GeometricSegmenter:
             if big.size == 0:
                 continue
             region = np.isin(reg, big).ravel()
-            touches_top = bool(np.any(stats[big, cv2.CC_STAT_TOP] == 0))
+            touches_top = bool(np.any(stats[big, cv2.CC_STAT_TOP] <= 3))  # border rows lack normals
             rp = P[region]
             hr = rp @ up_cam
             kind = None

@@ -224,13 +224,17 @@ def sim(
     opts: GlobalOptions,
 ) -> None:
     """Render a synthetic RGB-D recording (ROS 2 MCAP) with full ground truth and questions."""
+    import json
+
     from daaam_cli.cli.console import console, track
     from daaam_cli.configuration import load_config
     from daaam_cli.sim.stage import load_preset, run_sim, summary_lines
 
     flags = {"seed": seed, "duration_s": duration, "rate_hz": rate, "width": width, "height": height,
              "mesh_path": mesh, "trajectory_path": trajectory, "max_frames": max_frames}
-    overrides = [f"sim.{k}={v}" for k, v in flags.items() if v is not None] + opts.set
+    # paths as JSON strings (valid YAML), so that a name like "yes" or "1.0" stays a string
+    overrides = [f"sim.{k}={json.dumps(str(v)) if isinstance(v, Path) else v}" for k, v in flags.items()
+                 if v is not None] + opts.set
     base = load_preset(preset) if preset else None
     cfg = load_config(opts.config, overrides, base=base)
     outcome = run_sim(Path(out), cfg, force=opts.force, progress=track)

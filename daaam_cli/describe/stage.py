@@ -78,7 +78,6 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         obs_frag = _col(obs, "fragment_id")
         obs_box = np.asarray(obs.column("box_xyxy").to_pylist(), dtype=np.float64).reshape(-1, 4)
         obs_area = _col(obs, "area_px")
-        obs_stamp = _col(obs, "stamp_ns")
         mask_box = obs.column("mask_box")
         mask_png = obs.column("mask_png")
 

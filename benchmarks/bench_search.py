@@ -95,9 +95,10 @@ def main() -> int:
         index = FeatureIndex(graph.objects)
         build_ms = (time.perf_counter() - t0) * 1e3
         reps = 200 if n <= 10_000 else 40
-        reused = median_ms(lambda: semantic_search(graph, "q", embed, top_k=10, index=index), reps)
-        at = median_ms(lambda: semantic_search(graph, "q", embed, top_k=10, at_s=DURATION_S / 2, index=index), reps)
-        rebuild = median_ms(lambda: semantic_search(graph, "q", embed, top_k=10), max(5, reps // 10))
+        reused = median_ms(lambda g=graph, ix=index: semantic_search(g, "q", embed, top_k=10, index=ix), reps)
+        at = median_ms(lambda g=graph, ix=index: semantic_search(g, "q", embed, top_k=10, at_s=DURATION_S / 2,
+                                                                 index=ix), reps)
+        rebuild = median_ms(lambda g=graph: semantic_search(g, "q", embed, top_k=10), max(5, reps // 10))
         # correctness: the reused index gives the brute-force top 10
         mat = np.stack([o.feature for o in graph.objects])
         expect = np.argsort(-(mat @ (query_vec / np.linalg.norm(query_vec))), kind="stable")[:10]

@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from daaam_cli.cluster.regions import (
-    deterministic_summary, farthest_point_sampling, place_regions, region_visits,
+    deterministic_summary,
+    farthest_point_sampling,
+    place_regions,
+    region_visits,
 )
 from daaam_cli.optimize.reconcile import FragmentRecord, reconcile
 

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from daaam_cli.core.scene_graph import (
-    AgentPose, DescriptionEntry, ObjectNode, Placement, PlaceNode, RegionNode, RegionVisit, SceneGraph,
+    AgentPose,
+    DescriptionEntry,
+    ObjectNode,
+    Placement,
+    PlaceNode,
+    RegionNode,
+    RegionVisit,
+    SceneGraph,
 )
 from daaam_cli.errors import ArtifactError, InputError
 from daaam_cli.query import tools

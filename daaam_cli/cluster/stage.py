@@ -21,7 +21,14 @@ from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
 from daaam_cli.artifacts.scene_graph_io import save_scene_graph
 from daaam_cli.configuration import config_hash
 from daaam_cli.core.scene_graph import (
-    AgentPose, DescriptionEntry, ObjectNode, Placement, PlaceNode, RegionNode, RegionVisit, SceneGraph,
+    AgentPose,
+    DescriptionEntry,
+    ObjectNode,
+    Placement,
+    PlaceNode,
+    RegionNode,
+    RegionVisit,
+    SceneGraph,
 )
 
 log = logging.getLogger(__name__)

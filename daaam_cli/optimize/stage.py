@@ -36,7 +36,6 @@ def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, fl
 
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
-    from daaam_cli.artifacts import map_tables as mt
     from daaam_cli.describe import stage as ds
     from daaam_cli.optimize.factor_graph import FactorGraphConfigValues, Observation, optimize
     from daaam_cli.optimize.reconcile import FragmentRecord, ReconcileParams, reconcile
@@ -75,7 +74,6 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         stride = max(1, oc.pose_stride)
         keep = np.arange(0, len(traj_frames), stride)
         pose_of_frame = {int(traj_frames[k]): n for n, k in enumerate(keep)}
-        index_of = {int(f): k for k, f in enumerate(frag_ids)}
         static_idx = [k for k in range(len(frag_ids)) if not dynamic[k]]
         lm_of = {k: n for n, k in enumerate(static_idx)}
         init = np.zeros((len(static_idx), 3))

@@ -36,6 +36,8 @@ def test_registry_builds_by_name_and_refuses_unknown_names():
     assert type(seg).__name__ == "GeometricSegmenter"
     with pytest.raises(ConfigError, match="unknown segmenter 'sam9'.*geometric, oracle, fastsam"):
         make_segmenter(SegmenterConfig(name="sam9"))
+    with pytest.raises(ConfigError, match="up_world must be a non-zero 3-vector"):
+        make_segmenter(SegmenterConfig(up_world=[0.0, 0.0, 0.0]))
 
 
 def test_segment_modules_import_no_heavy_libraries():

@@ -11,7 +11,10 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -478,8 +481,13 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path, daaam) -> None:
         rc, _, err = daaam("sim", "--out", tmp_path / name, "--seed", seed, *args)
         assert rc == 0, err
         outs[name] = tmp_path / name
+    # and in another process with another string-hash seed (no set-order leaks into the outputs)
+    env = {**os.environ, "PYTHONHASHSEED": "123"}
+    subprocess.run([sys.executable, "-m", "daaam_cli", "sim", "--out", str(tmp_path / "d"), "--seed", "5", *args],
+                   check=True, env=env, capture_output=True)
+    outs["d"] = tmp_path / "d"
     for f in ("recording.mcap", "ground_truth.json", "questions.json"):
-        assert _sha(outs["a"] / f) == _sha(outs["b"] / f), f
+        assert _sha(outs["a"] / f) == _sha(outs["b"] / f) == _sha(outs["d"] / f), f
     assert _sha(outs["a"] / "recording.mcap") != _sha(outs["c"] / "recording.mcap")
     gt = json.loads((outs["a"] / "ground_truth.json").read_text())
     assert gt["intrinsics"]["width"] == 64 and gt["num_frames"] == 60  # flags over the preset

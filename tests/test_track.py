@@ -156,3 +156,15 @@ def test_7scenes_tracks_stay_alive_over_30_frames():
     long_tracks = [t for t in tracker.tracks if t.n_obs >= TrackerConfig().min_obs_per_track]
     assert len(long_tracks) >= 15
     assert tracker.counts.created <= 3 * len(first)
+
+
+def test_a_duplicate_track_is_merged_into_the_older_one(box_sequence):
+    seg = make_segmenter(SegmenterConfig(name="oracle"))
+    tracker = Tracker()
+    first = seg.segment(box_sequence[0])
+    tracker.step(box_sequence[0], first + [dataclasses.replace(first[0])])  # box 1 twice: tracks 1 and 4
+    assert tracker.counts.created == 4
+    out = tracker.step(box_sequence[1], seg.segment(box_sequence[1]))
+    assert sorted((t.segment.gt_id, t.track_id) for t in out) == [(1, 1), (2, 2), (3, 3)]
+    assert [(t.track_id, t.merged_into) for t in tracker.removed] == [(4, 1)]
+    assert tracker.counts.merged == 1 and len(tracker.tracks) == 3

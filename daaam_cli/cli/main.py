@@ -526,7 +526,13 @@ def eval_memory(
     from daaam_cli.cli.console import console
     from daaam_cli.cli.query_views import print_memory_metrics, run_dir_of
     from daaam_cli.errors import InputError
-    from daaam_cli.evaluate.memory import evaluate_memory, load_ground_truth
+    from daaam_cli.evaluate.memory import (
+        evaluate_memory,
+        load_ground_truth,
+        load_rooms,
+        moved_object_metrics,
+        region_metrics,
+    )
     from daaam_cli.query.embedding import query_embedder
 
     graph = load_scene_graph(Path(run))
@@ -539,6 +545,8 @@ def eval_memory(
         except InputError as exc:  # e.g. features of a text model this daaam cannot run
             skipped = str(exc)
     doc = evaluate_memory(graph, gt, embed, match_radius_m=match_radius, min_visible_s=min_visible)
+    doc["regions"] = region_metrics(graph, load_rooms(ground_truth))
+    doc["moved_objects"] = moved_object_metrics(graph, gt, match_radius)
     doc = {**doc, "producer": f"daaam {__version__}",
            "inputs": {"scene_graph": str(scene_graph_path(Path(run))), "ground_truth": str(ground_truth)}}
     if out_file is None:

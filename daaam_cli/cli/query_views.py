@@ -151,6 +151,14 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
     for k in s["retrieval_k"]:
         rows.append((f"retrieval top-{k} (all / matched GT)",
                      f"{f(f'retrieval_top{k}', pct=True)} / {f(f'retrieval_top{k}_matched', pct=True)}"))
+    reg = doc.get("regions") or {}
+    if reg.get("purity") is not None:
+        rows.append(("regions: purity vs GT rooms", f"{100 * reg['purity']:.1f} % ({reg['regions']} regions, "
+                     f"{reg['rooms_recovered']} of {reg['rooms']} rooms recovered)"))
+    for mv in doc.get("moved_objects") or []:
+        found = sum(1 for p in mv["placements"] if p.get("found"))
+        rows.append((f"moved {mv['class']} #{mv['gt_id']}: positions remembered",
+                     f"{found} of {len(mv['placements'])}"))
     for name, value in rows:
         table.add_row(name, value)
     out.print(table)

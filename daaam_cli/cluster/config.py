@@ -14,10 +14,17 @@ class ClusterConfig:
     method: str = field(default="louvain", metadata=doc(
         "Modularity-based community detection: 'louvain' (networkx, seeded) or 'greedy'."))
     resolution: float = field(default=1.0, metadata=doc("Modularity resolution (larger: more, smaller regions)."))
+    weight_temperature: float = field(default=0.05, metadata=doc(
+        "Edge weight exp(-(1 - cosine) / temperature) of two places' features: small values separate rooms "
+        "whose floors are described differently."))
     min_edge_weight: float = field(default=0.05, metadata=doc(
         "Floor of an edge's similarity weight, so topology still joins dissimilar neighbours."))
-    min_region_places: int = field(default=2, metadata=doc(
-        "Regions with fewer places join the neighbouring region they share most edges with."))
+    trajectory_edges: bool = field(default=True, metadata=doc(
+        "Join places the agent moved between directly (the trajectory proves they are connected)."))
+    trajectory_edge_max_m: float = field(default=3.0, metadata=doc(
+        "Longest place-to-place step accepted from the trajectory, metres."))
+    min_region_area_m2: float = field(default=6.0, metadata=doc(
+        "Regions whose places cover less floor than this join the neighbour they share most edges with, m²."))
     visit_min_duration_s: float = field(default=2.0, metadata=doc(
         "Shorter stays in a region (e.g. driving along a border) merge into the surrounding visit, seconds."))
     summary_max_objects: int = field(default=20, metadata=doc(

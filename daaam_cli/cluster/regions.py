@@ -34,8 +34,14 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def place_regions(place_ids: list[int], place_xyz: np.ndarray, place_features: np.ndarray | None,
                   edges: list[tuple[int, int]], resolution: float = 1.0, min_weight: float = 0.05,
-                  seed: int = 0, method: str = "louvain") -> tuple[dict[int, int], float]:
-    """Cluster the places graph; returns place id → region id (0..R-1) and the modularity."""
+                  seed: int = 0, method: str = "louvain", temperature: float = 0.05) -> tuple[dict[int, int], float]:
+    """Cluster the places graph; returns place id → region id (0..R-1) and the modularity.
+
+    Edge weight ``w = max(min_weight, exp(-(1 - cos) / temperature))``: a function of the
+    cosine distance of the two places' features that is 1 for identical descriptions and
+    falls off quickly for different ones (sentence embeddings of related phrases rarely have
+    cosine below 0.7, so the plain similarity separates little).
+    """
     import networkx as nx
 
     graph = nx.Graph()
@@ -47,7 +53,8 @@ def place_regions(place_ids: list[int], place_xyz: np.ndarray, place_features: n
             continue
         w = 1.0
         if feats is not None:
-            w = float(np.clip(feats[index[a]] @ feats[index[b]], min_weight, 1.0))
+            dist = 1.0 - float(feats[index[a]] @ feats[index[b]])
+            w = float(np.clip(np.exp(-dist / max(temperature, 1e-6)), min_weight, 1.0))
         graph.add_edge(a, b, weight=w)
     if graph.number_of_nodes() == 0:
         return {}, 0.0
@@ -78,6 +85,21 @@ def nearest_index(points_xyz: np.ndarray, targets_xyz: np.ndarray, up_world: np.
         pts = pts - np.outer(pts @ up, up)
         tgt = tgt - np.outer(tgt @ up, up)
     return cKDTree(tgt).query(pts)[1]
+
+
+def trajectory_edges(agent_xyz: np.ndarray, place_ids: list[int], place_xyz: np.ndarray,
+                     up_world: np.ndarray | None = None, max_length_m: float = 3.0) -> list[tuple[int, int]]:
+    """Place pairs the agent moved between directly: consecutive samples whose nearest places
+    differ (and lie at most ``max_length_m`` apart). The trajectory proves they are connected
+    even where the traversability field missed the floor between them (doors, unseen floor)."""
+    if len(place_ids) < 2 or len(agent_xyz) < 2:
+        return []
+    near = nearest_index(agent_xyz, place_xyz, up_world)
+    edges = set()
+    for a, b in zip(near[:-1], near[1:], strict=True):
+        if a != b and np.linalg.norm(place_xyz[a] - place_xyz[b]) <= max_length_m:
+            edges.add((min(place_ids[a], place_ids[b]), max(place_ids[a], place_ids[b])))
+    return sorted(edges)
 
 
 def region_visits(agent_t_s: np.ndarray, agent_xyz: np.ndarray, place_xyz: np.ndarray, place_region: np.ndarray,

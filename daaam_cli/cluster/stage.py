@@ -43,28 +43,38 @@ def heading_yaw(T_world_cam: np.ndarray, up_world: np.ndarray) -> float:
     return float(np.arctan2(fwd @ basis[1], fwd @ basis[0]))
 
 
-def absorb_small_regions(mapping: dict[int, int], edges: list[tuple[int, int]], min_places: int) -> dict[int, int]:
-    """Regions with fewer than ``min_places`` places join the neighbour they share most edges with."""
+def absorb_small_regions(mapping: dict[int, int], edges: list[tuple[int, int]], area_m2: dict[int, float],
+                         min_area_m2: float, position_xyz: dict[int, np.ndarray] | None = None,
+                         max_jump_m: float = 2.0) -> dict[int, int]:
+    """Regions smaller than ``min_area_m2`` join the neighbour they share most edges with
+    (smallest first); one with no edges to another region joins the region of the nearest
+    place within ``max_jump_m``. Ids are then renumbered in order of their smallest place id."""
     from collections import Counter
 
     mapping = dict(mapping)
-    for _ in range(len(set(mapping.values()))):
-        sizes = Counter(mapping.values())
-        small = [r for r, n in sizes.items() if n < min_places]
-        if not small or len(sizes) == 1:
-            break
-        r = small[0]
-        neighbours = Counter(mapping[b] if mapping[a] == r else mapping[a] for a, b in edges
-                             if a in mapping and b in mapping and (mapping[a] == r) != (mapping[b] == r))
-        if not neighbours:
-            sizes.pop(r)
-            if not [s for s in sizes if sizes[s] < min_places]:
+    while True:
+        sizes: dict[int, float] = {}
+        for p, r in mapping.items():
+            sizes[r] = sizes.get(r, 0.0) + area_m2.get(p, 0.0)
+        merged = False
+        for r in sorted((r for r in sizes if sizes[r] < min_area_m2), key=lambda r: sizes[r]):
+            neighbours = Counter(mapping[b] if mapping[a] == r else mapping[a] for a, b in edges
+                                 if a in mapping and b in mapping and (mapping[a] == r) != (mapping[b] == r))
+            target = neighbours.most_common(1)[0][0] if neighbours else None
+            if target is None and position_xyz:
+                own = [p for p, reg in mapping.items() if reg == r]
+                others = [p for p, reg in mapping.items() if reg != r]
+                if others:
+                    d, q = min((float(np.linalg.norm(position_xyz[a] - position_xyz[b])), b) for a in own for b in others)
+                    target = mapping[q] if d <= max_jump_m else None
+            if target is not None:
+                mapping = {p: (target if reg == r else reg) for p, reg in mapping.items()}
+                merged = True
                 break
-            continue
-        target = neighbours.most_common(1)[0][0]
-        mapping = {p: (target if reg == r else reg) for p, reg in mapping.items()}
-    ids = {r: k for k, r in enumerate(sorted(set(mapping.values()), key=lambda r: min(
-        p for p, reg in mapping.items() if reg == r)))}
+        if not merged:
+            break
+    order = sorted(set(mapping.values()), key=lambda r: min(p for p, reg in mapping.items() if reg == r))
+    ids = {r: k for k, r in enumerate(order)}
     return {p: ids[r] for p, r in mapping.items()}
 
 
@@ -97,7 +107,13 @@ def summarise_region(descriptions: list[str], cfg: Any) -> tuple[str, str]:
 
 def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     from daaam_cli.artifacts import map_tables as mt
-    from daaam_cli.cluster.regions import farthest_point_sampling, nearest_index, place_regions, region_visits
+    from daaam_cli.cluster.regions import (
+        farthest_point_sampling,
+        nearest_index,
+        place_regions,
+        region_visits,
+        trajectory_edges,
+    )
     from daaam_cli.describe import stage as ds
 
     run = RunDir(run_path)
@@ -122,16 +138,22 @@ def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         ptext = dict(zip(pdesc.column("place_id").to_pylist(), pdesc.column("text").to_pylist(), strict=True))
         pfeat = dict(zip(pdesc.column("place_id").to_pylist(), pdesc.column("feature").to_pylist(), strict=True))
         edges = list(zip(edges_t.column("place_a").to_pylist(), edges_t.column("place_b").to_pylist(), strict=True))
+        agent_t = np.asarray([a["t_s"] for a in data["agent"]], dtype=np.float64)
+        agent_T = np.asarray([a["T_world_cam"] for a in data["agent"]], dtype=np.float64).reshape(-1, 4, 4)
+        agent_xyz = agent_T[:, :3, 3]
+        known = {(min(a, b), max(a, b)) for a, b in edges}
+        traversed = [e for e in trajectory_edges(agent_xyz, place_ids, floor_xyz, up, cc.trajectory_edge_max_m)
+                     if e not in known] if cc.trajectory_edges else []
+        edges = edges + traversed
         feats = np.asarray([pfeat.get(p) or [] for p in place_ids], dtype=np.float64) if place_ids else None
         if feats is not None and (feats.ndim != 2 or feats.shape[1] == 0):
             feats = None
         mapping, modularity = place_regions(place_ids, floor_xyz, feats, edges, cc.resolution, cc.min_edge_weight,
-                                            cfg.runtime.seed, cc.method)
-        mapping = absorb_small_regions(mapping, edges, cc.min_region_places)
+                                            cfg.runtime.seed, cc.method, cc.weight_temperature)
+        area = {pid: float(np.prod(size_m[k])) for k, pid in enumerate(place_ids)}
+        mapping = absorb_small_regions(mapping, edges, area, cc.min_region_area_m2,
+                                       {pid: floor_xyz[k] for k, pid in enumerate(place_ids)})
 
-        agent_t = np.asarray([a["t_s"] for a in data["agent"]], dtype=np.float64)
-        agent_T = np.asarray([a["T_world_cam"] for a in data["agent"]], dtype=np.float64).reshape(-1, 4, 4)
-        agent_xyz = agent_T[:, :3, 3]
         agent = [AgentPose(float(t), T[:3, 3].copy(), heading_yaw(T, up)) for t, T in zip(agent_t, agent_T,
                                                                                         strict=True)]
 
@@ -182,6 +204,7 @@ def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                            data.get("feature_models", {}), {"source_run": str(run.path)})
         save_scene_graph(graph, run / layout.SCENE_GRAPH)
         summary = {"objects": len(objects), "places": len(place_nodes), "place_edges": len(edges),
+                   "trajectory_edges": len(traversed),
                    "regions": len(regions), "modularity": round(modularity, 4),
                    "visits": sum(len(r.visits) for r in regions),
                    "seconds": round(time.perf_counter() - t0, 3)}

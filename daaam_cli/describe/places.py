@@ -96,7 +96,7 @@ def describe_places(place_ids: list[int], floor_xyz: np.ndarray, size_m: np.ndar
                 continue
             sx, sy = (float(s) for s in size_m[k])
             items.append(DescribeItem(image=frame.rgb, mask=mask, size_xyz_m=np.array([sx, sy, 0.0]),
-                                      height_above_floor_m=0.0, centroid_xyz=floor_xyz[k], support="the floor"))
+                                      height_above_floor_m=0.0, centroid_xyz=floor_xyz[k], kind="floor"))
             owners.append((pid, frame.index))
     texts = describe_all(describer, items, max_batch=max_batch) if items else []
     by_place: dict[int, list[tuple[str, int]]] = {}

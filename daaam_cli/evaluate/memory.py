@@ -277,3 +277,76 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
         "objects": rows,
         "unmatched_graph_ids": sorted(objects[i].id for i in set(range(n_graph)) - {oi for _, oi, _ in matches}),
     }
+
+
+def load_rooms(path: Path) -> list[tuple[str, np.ndarray]]:
+    """(name, (K, 2) polygon) of the rooms of a simulator ground_truth.json (may be empty)."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    rooms = []
+    for k, r in enumerate(doc.get("rooms") or []):
+        try:
+            rooms.append((str(r["name"]), np.asarray(r["polygon_xy"], dtype=np.float64).reshape(-1, 2)))
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"ground-truth file '{path}': rooms[{k}] needs 'name' and 'polygon_xy'") from None
+    return rooms
+
+
+def _room_of(xy: np.ndarray, rooms: list[tuple[str, np.ndarray]]) -> str | None:
+    from matplotlib.path import Path as PolyPath
+
+    for name, poly in rooms:
+        if PolyPath(poly).contains_point((float(xy[0]), float(xy[1]))):
+            return name
+    return None
+
+
+def region_metrics(graph: SceneGraph, rooms: list[tuple[str, np.ndarray]]) -> dict[str, Any]:
+    """Region purity against the ground-truth rooms (world z-up, as the simulator writes).
+
+    ``purity``: share of places whose region's majority room is their own room;
+    ``rooms_recovered``: rooms that are the majority room of at least one region.
+    """
+    if not rooms or not graph.regions:
+        return {"purity": None, "regions": len(graph.regions), "rooms": len(rooms), "rooms_recovered": 0,
+                "per_region": []}
+    room_of_place = {p.id: _room_of(np.asarray(p.position_xyz)[:2], rooms) for p in graph.places}
+    total = agree = 0
+    per_region = []
+    majority_rooms = set()
+    for r in graph.regions:
+        names = [room_of_place.get(pid) for pid in r.place_ids]
+        names = [n for n in names if n is not None]
+        if not names:
+            continue
+        top = max(set(names), key=names.count)
+        majority_rooms.add(top)
+        total += len(names)
+        agree += names.count(top)
+        per_region.append({"region_id": r.id, "name": r.name, "majority_room": top,
+                           "purity": round(names.count(top) / len(names), 4), "places": len(names)})
+    return {"purity": agree / total if total else None, "regions": len(graph.regions), "rooms": len(rooms),
+            "rooms_recovered": len(majority_rooms), "per_region": per_region}
+
+
+def moved_object_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
+                         radius_m: float = 0.5) -> list[dict[str, Any]]:
+    """For each ground-truth object with several placements: the nearest graph object to each
+    placement, and whether one lies within ``radius_m`` (was each position remembered?)."""
+    out = []
+    pos = np.asarray([o.position_xyz for o in graph.objects], dtype=np.float64).reshape(-1, 3)
+    for g in gt_objects:
+        if len(g.placements_xyz) < 2:
+            continue
+        found = []
+        for xyz in np.asarray(g.placements_xyz, dtype=np.float64):
+            if len(pos) == 0:
+                found.append({"position_xyz": xyz.tolist(), "nearest_graph_id": None, "distance_m": None})
+                continue
+            d = np.linalg.norm(pos - xyz, axis=1)
+            k = int(np.argmin(d))
+            found.append({"position_xyz": [round(float(v), 3) for v in xyz], "nearest_graph_id": graph.objects[k].id,
+                          "distance_m": round(float(d[k]), 3), "found": bool(d[k] <= radius_m),
+                          "graph_seen_s": [round(graph.objects[k].first_seen_s, 2),
+                                           round(graph.objects[k].last_seen_s, 2)]})
+        out.append({"gt_id": g.id, "class": g.cls, "placements": found})
+    return out

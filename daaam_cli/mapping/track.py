@@ -4,14 +4,21 @@ Per track a Kalman filter on the box centre and size with velocities (BoT-SORT's
 ``(x, y, w, h, vx, vy, vw, vh)`` state). Camera motion compensation does not estimate an
 image warp as BoT-SORT does: the poses are known, so each track keeps a few hundred
 world-frame points of its last mask, and every frame they are projected into the previous
-and the current camera; the box prediction moves and scales with them and their
-rasterisation is the warped mask. Association cost is ``1 − IoU`` blended from box IoU and
-mask IoU of the warped mask; matching is two-stage (high-score segments against all tracks,
-then low-score segments against the still unmatched tracked ones) with Hungarian assignment,
-gated by a 3D centroid check; unmatched high-score segments start tracks; a track lost for
-more than ``track_buffer`` frames is removed.
+and the current camera; the predicted box moves and scales with them, and their
+rasterisation, minus the points hidden behind nearer depth, is the warped mask. A lost
+track is re-anchored to its warped mask (its filter drifted while unseen); a track whose
+points are almost all hidden is *occluded* and not matched in that frame.
 
-Call :meth:`Tracker.step` once per frame, in order; it is the same for batch and realtime.
+Association cost is ``1 − similarity``, the similarity blending box IoU with the warped
+mask's IoU. At the image border, where the seen part of an object changes, the containment
+of the old mask in the new one and the overlap of the 3D surfaces also count. Matching is
+two-stage (high-score segments against all tracks, then low-score segments against the
+still-unmatched tracked ones) with Hungarian assignment, gated by a 3D centroid check.
+Unmatched high-score segments start tracks. A track lost for more than ``track_buffer``
+frames is removed, and a track that duplicates an older one (same warped pixels) is merged
+into it.
+
+Call :meth:`Tracker.step` once per frame, in order; batch and realtime runs call it the same way.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from daaam_cli.mapping.segment import Segment
 GRID_WIDTH = 160  # masks are compared and back-projected on a grid about this wide
 _INF = 1e6
 _CONTAINMENT_WEIGHT = 0.8
+_DUPLICATE_IOU = 0.5
 
 
 @dataclass
@@ -50,21 +58,27 @@ class TrackedSegment:
 
 @dataclass
 class TrackInfo:
-    """Public summary of one track (live or removed)."""
+    """Public summary of one track (live or removed).
+
+    ``merged_into``: for a removed track, the id of the track it duplicated (its fragment
+    belongs to that one); None when it was removed after ``track_buffer`` frames unseen.
+    """
 
     track_id: int
     n_obs: int
     first_frame: int
     last_frame: int
     lost: bool
+    merged_into: int | None = None
 
 
 @dataclass
 class TrackerCounts:
-    """Running totals: tracks created, tracks removed after ``track_buffer`` frames unseen."""
+    """Running totals: tracks created, removed after ``track_buffer`` frames unseen, merged as duplicates."""
 
     created: int = 0
     removed: int = 0
+    merged: int = 0
     matched_high: int = 0
     matched_low: int = 0
 
@@ -118,6 +132,10 @@ class GridMask:
         return cls(0, 0, np.zeros((0, 0), bool), 0)
 
 
+def _grid_box(m: GridMask) -> tuple[int, int, int, int]:
+    return m.x0, m.y0, m.x0 + m.crop.shape[1], m.y0 + m.crop.shape[0]
+
+
 def grid_mask_intersection(a: GridMask, b: GridMask) -> int:
     """Pixels two grid masks share."""
     if a.area == 0 or b.area == 0:
@@ -154,6 +172,7 @@ class _Track:
     truncated: bool = False  # the last mask touched the image border: the object may be larger
     warped_mask: GridMask | None = field(default=None, repr=False)
     view: str = "visible"  # this frame: visible, occluded (hidden behind nearer depth) or out (of view)
+    proj_box: np.ndarray | None = field(default=None, repr=False)  # xyxy of the projected points, may lie outside
 
     def box_xyxy(self) -> np.ndarray:
         x, y, w, h = self.mean[:4]
@@ -190,7 +209,7 @@ def box_iou(a_xyxy: np.ndarray, b_xyxy: np.ndarray) -> np.ndarray:
 class Tracker:
     """Associates each frame's segments with persistent tracks (see the module docstring)."""
 
-    def __init__(self, config: TrackerConfig | None = None, seed: int = 0) -> None:
+    def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
         self.kf = KalmanXYWH()
         self.counts = TrackerCounts()
@@ -198,11 +217,11 @@ class Tracker:
         self._next_id = 1
         self._step = 0
         self._T_cam_world_prev: np.ndarray | None = None
-        self._rng = np.random.default_rng(seed)
         self._stride = 1
         self._height = self._width = 0
         self.removed: list[TrackInfo] = []
-        """Tracks removed by the latest :meth:`step` (the map stage closes their fragments)."""
+        """Tracks removed by the latest :meth:`step` (the map stage closes their fragments;
+        ``merged_into`` names the track a duplicate's observations belong to)."""
 
     # ------------------------------------------------------------------ public
     @property
@@ -234,7 +253,7 @@ class Tracker:
             if t.lost:
                 t.mean[6:8] = 0.0  # as ByteTrack: a lost track's size stops changing
             t.mean, t.cov = self.kf.predict(t.mean, t.cov)
-            t.warped_mask, t.view = None, "visible"
+            t.warped_mask, t.view, t.proj_box = None, "visible", None
         # project every track's points into the previous and the current camera at once
         warp = [t for t in self._tracks if len(t.points_world) >= 3]
         if warp:
@@ -245,11 +264,10 @@ class Tracker:
                 uv0, _, front0 = self._project(allp, self._T_cam_world_prev, proj)
             else:
                 uv0, front0 = uv, np.zeros_like(front)
-            start = 0
-            for t, n in zip(warp, sizes, strict=True):
-                sl = slice(start, start + n)
-                start += n
-                self._compensate(t, uv[sl], z[sl], front[sl], uv0[sl], front0[sl], depth_g, stride)
+            self._compensate(warp, np.cumsum([0] + sizes[:-1]), uv, z, front, uv0, front0, depth_g, stride)
+
+        self.removed = []
+        self._merge_duplicates()
 
         high = [i for i, s in enumerate(segments) if s.score >= c.high_thresh]
         low = [i for i, s in enumerate(segments) if c.low_thresh <= s.score < c.high_thresh]
@@ -279,7 +297,6 @@ class Tracker:
             if t.track_id not in matched_ids and t.last_step < self._step:
                 t.lost = True
 
-        self.removed = []
         keep = []
         for t in self._tracks:
             if t.lost and self._step - t.last_step > c.track_buffer:
@@ -321,7 +338,7 @@ class Tracker:
             extent = float(np.linalg.norm(math.sqrt(12.0) * pw.std(axis=0)))
             n = self.config.track_points
             if len(pw) > n:
-                pw = pw[self._rng.choice(len(pw), n, replace=False)]
+                pw = pw[:: -(-len(pw) // n)]  # raster-order stride: spatially even, deterministic
         else:
             pw = np.zeros((0, 3))
             centroid = np.full(3, np.nan)
@@ -340,52 +357,71 @@ class Tracker:
         zs = np.where(front, z, 1.0)
         return np.stack([fx * pc[:, 0] / zs + cx, fy * pc[:, 1] / zs + cy], axis=1), z, front
 
-    def _compensate(self, t: _Track, uv: np.ndarray, z: np.ndarray, front: np.ndarray, uv0: np.ndarray,
-                    front0: np.ndarray, depth_g: np.ndarray, stride: int) -> None:
-        """Move the predicted box with the camera; rasterise the warped mask; flag occlusion.
+    def _compensate(self, warp: list[_Track], starts: np.ndarray, uv: np.ndarray, z: np.ndarray,
+                    front: np.ndarray, uv0: np.ndarray, front0: np.ndarray, depth_g: np.ndarray,
+                    stride: int) -> None:
+        """Move the predicted boxes with the camera; rasterise the warped masks; flag occlusion.
 
-        ``uv``/``z``/``front``: the track's points projected into the current camera; ``uv0``/
-        ``front0``: into the previous one.
+        The tracks' points are concatenated (track k from ``starts[k]``): ``uv``/``z``/``front``
+        projected into the current camera, ``uv0``/``front0`` into the previous one.
         """
         c = self.config
         gh, gw = depth_g.shape
         limit = 4.0 * max(gh, gw) * stride  # points far outside both views would swing the box wildly
-        both = front & front0 & np.all(np.abs(uv) < limit, axis=1) & np.all(np.abs(uv0) < limit, axis=1)
-        if both.sum() >= 3:
-            a, b = uv0[both], uv[both]
-            c0, c1 = (a.min(0) + a.max(0)) / 2, (b.min(0) + b.max(0)) / 2
-            s0, s1 = np.maximum(a.max(0) - a.min(0), 1.0), np.maximum(b.max(0) - b.min(0), 1.0)
-            scale = np.clip(s1 / s0, 0.5, 2.0)
-            t.mean[:2] += c1 - c0
-            t.mean[2:4] *= scale
-            t.mean[6:8] *= scale
+        sane = front & np.all(np.abs(uv) < limit, axis=1)
+        both = sane & front0 & np.all(np.abs(uv0) < limit, axis=1)
+
+        def box_of(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
+            """Per track (x0, y0, x1, y1) of its kept points (inf where it has none)."""
+            lo = np.where(keep[:, None], points, np.inf)
+            hi = np.where(keep[:, None], points, -np.inf)
+            return np.c_[np.minimum.reduceat(lo, starts), np.maximum.reduceat(hi, starts)]
+
+        proj_boxes = box_of(uv, sane)
+        b0, b1 = box_of(uv0, both), box_of(uv, both)
+        n_both = np.add.reduceat(both.astype(np.int64), starts)
         gu = np.floor(uv[:, 0] / stride + 0.5).astype(np.int64)
         gv = np.floor(uv[:, 1] / stride + 0.5).astype(np.int64)
         inside = front & (gu >= 0) & (gu < gw) & (gv >= 0) & (gv < gh)
-        if inside.sum() < max(3, 0.05 * len(z)):
-            t.view = "out"  # its known part is out of view; only the 3D overlap can match it
-            return
-        gu, gv, zi = gu[inside], gv[inside], z[inside]
-        d = depth_g[gv, gu]
-        occluded = (d > 0) & (d < zi - (0.1 + 0.05 * zi))
-        if occluded.mean() > c.occluded_fraction:
-            t.view = "occluded"
-            return
-        gu, gv = gu[~occluded], gv[~occluded]
-        # the kept points are a subsample of the mask: close the gaps between them
-        spacing = math.sqrt(max(t.mask_area_grid, 1.0) / len(t.points_world))
-        r = int(math.ceil(spacing / 2))
-        x0, y0 = max(int(gu.min()) - r, 0), max(int(gv.min()) - r, 0)
-        x1, y1 = min(int(gu.max()) + r + 1, gw), min(int(gv.max()) + r + 1, gh)
-        m = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        m[gv - y0, gu - x0] = 1
-        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((2 * r + 1, 2 * r + 1), np.uint8),
-                             borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
-        t.warped_mask = GridMask(y0, x0, m, int(np.count_nonzero(m)))
-        if t.lost:
-            # a lost track's filter drifted while unseen; its warped points say where it is now
-            t.mean[:4] = _xyxy_to_xywh(np.array([x0, y0, x1, y1], float) * stride)
-            t.mean[4:] = 0.0
+        d = depth_g[np.clip(gv, 0, gh - 1), np.clip(gu, 0, gw - 1)]
+        occluded = inside & (d > 0) & (d < z - (0.1 + 0.05 * z))
+        n_inside = np.add.reduceat(inside.astype(np.int64), starts)
+        n_occluded = np.add.reduceat(occluded.astype(np.int64), starts)
+        shown = inside & ~occluded
+        ends = np.r_[starts[1:], len(z)]
+        for k, t in enumerate(warp):
+            t.proj_box = proj_boxes[k] if np.isfinite(proj_boxes[k, 0]) else None
+            if n_both[k] >= 3:
+                c0, c1 = (b0[k, :2] + b0[k, 2:]) / 2, (b1[k, :2] + b1[k, 2:]) / 2
+                s0 = np.maximum(b0[k, 2:] - b0[k, :2], 1.0)
+                s1 = np.maximum(b1[k, 2:] - b1[k, :2], 1.0)
+                scale = np.clip(s1 / s0, 0.5, 2.0)
+                t.mean[:2] += c1 - c0
+                t.mean[2:4] *= scale
+                t.mean[6:8] *= scale
+            n = ends[k] - starts[k]
+            if n_inside[k] < max(3, 0.05 * n):
+                t.view = "out"  # its known part is out of view; only the 3D overlap can match it
+                continue
+            if n_occluded[k] > c.occluded_fraction * n_inside[k]:
+                t.view = "occluded"
+                continue
+            sl = slice(starts[k], ends[k])
+            keep = shown[sl]
+            tu, tv = gu[sl][keep], gv[sl][keep]
+            # the kept points are a subsample of the mask: close the gaps between them
+            r = int(math.ceil(math.sqrt(max(t.mask_area_grid, 1.0) / n) / 2))
+            x0, y0 = max(int(tu.min()) - r, 0), max(int(tv.min()) - r, 0)
+            x1, y1 = min(int(tu.max()) + r + 1, gw), min(int(tv.max()) + r + 1, gh)
+            m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+            m[tv - y0, tu - x0] = 1
+            m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((2 * r + 1, 2 * r + 1), np.uint8),
+                                 borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+            t.warped_mask = GridMask(y0, x0, m, int(np.count_nonzero(m)))
+            if t.lost:
+                # a lost track's filter drifted while unseen; its warped points say where it is now
+                t.mean[:4] = _xyxy_to_xywh(np.array([x0, y0, x1, y1], float) * stride)
+                t.mean[4:] = 0.0
 
     def _associate(self, tracks: list[_Track], det_idx: list[int], dets: list[_Detection],
                    thresh: float) -> tuple[list[tuple[int, int]], list[int], list[int]]:
@@ -399,23 +435,24 @@ class Tracker:
         sim = biou.copy()
         # mask IoU where it can be non-zero: warped track mask and segment boxes overlap
         dboxes = np.array([d.segment.box_xyxy for d in sel])
-        for i, t in enumerate(tracks):
-            wm = t.warped_mask
-            if wm is None:
-                continue
-            stride = self._stride
-            tb = np.array([wm.x0, wm.y0, wm.x0 + wm.crop.shape[1], wm.y0 + wm.crop.shape[0]], float) * stride
-            near = np.flatnonzero((dboxes[:, 0] < tb[2]) & (dboxes[:, 2] > tb[0])
-                                  & (dboxes[:, 1] < tb[3]) & (dboxes[:, 3] > tb[1]))
-            sim[i] = (1 - w) * biou[i]
-            for j in near:
-                dm = sel[j].grid_mask
+        with_mask = [i for i, t in enumerate(tracks) if t.warped_mask is not None]
+        if with_mask:
+            wb = np.array([_grid_box(tracks[i].warped_mask) for i in with_mask]) * self._stride  # type: ignore[arg-type]
+            sim[with_mask] = (1 - w) * biou[with_mask]
+            hit = ((dboxes[None, :, 0] < wb[:, None, 2]) & (dboxes[None, :, 2] > wb[:, None, 0])
+                   & (dboxes[None, :, 1] < wb[:, None, 3]) & (dboxes[None, :, 3] > wb[:, None, 1]))
+            for k, j in zip(*np.nonzero(hit), strict=True):
+                t = tracks[with_mask[k]]
+                wm, dm = t.warped_mask, sel[j].grid_mask
+                assert wm is not None
                 inter = grid_mask_intersection(wm, dm)
-                m_sim = inter / float(wm.area + dm.area - inter) if inter else 0.0
+                if not inter:
+                    continue
+                m_sim = inter / float(wm.area + dm.area - inter)
                 if t.truncated:
                     # more of a border-cut object comes into view: the old part lies inside the new mask
                     m_sim = max(m_sim, _CONTAINMENT_WEIGHT * inter / max(wm.area, 1))
-                sim[i, j] += w * m_sim
+                sim[with_mask[k], j] += w * m_sim
         # 3D consistency: the segment's centroid must lie near the track's last centroid
         tc = np.array([t.centroid_xyz for t in tracks])
         dc = np.array([d.centroid_xyz for d in sel])
@@ -424,14 +461,28 @@ class Tracker:
         gate = c.centroid_gate_m + c.centroid_gate_extent * extent
         far = np.isfinite(dist) & (dist > gate)
         # at the image border the seen parts of an object change: compare the surfaces in 3D
+        border = [j for j, d in enumerate(sel) if d.truncated and len(d.points_world)]
         for i, t in enumerate(tracks):
             if t.view == "out":
                 sim[i] = 0.0
-            if t.view == "occluded" or len(t.points_world) < 3:
+            if not border or not (t.view == "out" or t.truncated) or len(t.points_world) < 3:
                 continue
-            for j, d in enumerate(sel):
-                if d.truncated and sim[i, j] < 0.5 and not far[i, j] and len(d.points_world):
-                    sim[i, j] = max(sim[i, j], _CONTAINMENT_WEIGHT * self._overlap_3d(t, d))
+            pb = t.proj_box
+            if pb is None:
+                continue
+            margin = 0.25 * max(self._width, self._height)  # the unseen part lies beside the seen one
+            tree = None
+            for j in border:
+                db = dboxes[j]
+                if (sim[i, j] < 0.5 and not far[i, j] and db[0] < pb[2] + margin and db[2] > pb[0] - margin
+                        and db[1] < pb[3] + margin and db[3] > pb[1] - margin):
+                    if tree is None:
+                        from scipy.spatial import cKDTree
+
+                        tree = cKDTree(t.points_world)
+                    radius = max(0.04, 0.1 * t.extent_m)
+                    near_d, _ = tree.query(sel[j].points_world, k=1, distance_upper_bound=radius)
+                    sim[i, j] = max(sim[i, j], _CONTAINMENT_WEIGHT * float(np.isfinite(near_d).mean()))
         cost = 1.0 - sim
         cost[far] = _INF
         cost[[i for i, t in enumerate(tracks) if t.view == "occluded"]] = _INF
@@ -443,14 +494,36 @@ class Tracker:
         return (pairs, [i for i in range(len(tracks)) if i not in matched_t],
                 [j for j in range(len(det_idx)) if j not in matched_d])
 
-    @staticmethod
-    def _overlap_3d(t: _Track, d: _Detection) -> float:
-        """Fraction of the segment's world points near the track's points (surface overlap)."""
-        from scipy.spatial import cKDTree
+    def _merge_duplicates(self) -> None:
+        """Drop a track whose warped mask covers the same pixels as an older one's (one object, two ids).
 
-        radius = max(0.04, 0.1 * t.extent_m)
-        dist, _ = cKDTree(t.points_world).query(d.points_world, k=1, distance_upper_bound=radius)
-        return float(np.isfinite(dist).mean())
+        Two tracks on one object alternate forever otherwise (the unmatched one is re-anchored to
+        its exact warped mask and wins the next frame). The track with fewer observations goes.
+        """
+        vis = [t for t in self._tracks if t.view == "visible" and t.warped_mask is not None]
+        if len(vis) < 2:
+            return
+        vis.sort(key=lambda t: (-t.n_obs, t.track_id))  # the first of a pair is kept
+        cen = np.array([t.centroid_xyz for t in vis])
+        box = np.array([_grid_box(t.warped_mask) for t in vis])  # type: ignore[arg-type]
+        close = np.linalg.norm(cen[:, None] - cen[None, :], axis=-1) < self.config.centroid_gate_m
+        close &= ((box[:, None, 0] < box[None, :, 2]) & (box[:, None, 2] > box[None, :, 0])
+                  & (box[:, None, 1] < box[None, :, 3]) & (box[:, None, 3] > box[None, :, 1]))
+        gone: dict[int, int] = {}
+        for a_i, b_i in zip(*np.nonzero(np.triu(close, 1)), strict=True):
+            a, b = vis[a_i], vis[b_i]
+            if a.track_id in gone or b.track_id in gone:
+                continue
+            if grid_mask_iou(a.warped_mask, b.warped_mask) > _DUPLICATE_IOU:  # type: ignore[arg-type]
+                gone[b.track_id] = a.track_id
+        if not gone:
+            return
+        for t in self._tracks:
+            if t.track_id in gone:
+                self.removed.append(TrackInfo(t.track_id, t.n_obs, t.first_frame, t.last_frame, t.lost,
+                                              merged_into=gone[t.track_id]))
+                self.counts.merged += 1
+        self._tracks = [t for t in self._tracks if t.track_id not in gone]
 
     def _update(self, t: _Track, det: _Detection, frame_index: int) -> None:
         t.mean, t.cov = self.kf.update(t.mean, t.cov, _xyxy_to_xywh(det.segment.box_xyxy))

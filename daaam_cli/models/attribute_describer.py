@@ -215,4 +215,13 @@ class AttributeDescriber:
         return [fragment_attributes(it, self.namer) for it in items]
 
     def describe(self, items: list[DescribeItem]) -> list[str]:
-        return [format_description(a) for a in self.attributes(items)]
+        return [format_floor(a, it) if it.kind == "floor" else format_description(a)
+                for a, it in zip(self.attributes(items), items, strict=True)]
+
+
+def format_floor(attrs: FragmentAttributes, item: DescribeItem) -> str:
+    """A place's floor patch: 'a gray floor area' (its size is a place attribute, and leaving
+    it out keeps the features of one room's places alike)."""
+    colour = " and ".join(name for name, _ in attrs.colors) if attrs.colors else ""
+    head = f"{colour} floor area".strip()
+    return f"{_article(head)} {head}"

@@ -42,6 +42,7 @@ class DescribeItem:
     * ``centroid_xyz``: (3,) centre of the fragment.
     * ``support``: what it stands on, e.g. ``"the table"`` or ``"floor"`` (None: unknown).
     * ``nearby``: names of nearby objects, nearest first, e.g. ``["the sofa"]``.
+    * ``kind``: ``"object"`` (a fragment) or ``"floor"`` (the floor patch of a place).
     """
 
     image: np.ndarray
@@ -51,6 +52,7 @@ class DescribeItem:
     centroid_xyz: np.ndarray | None = None
     support: str | None = None
     nearby: list[str] = field(default_factory=list)
+    kind: str = "object"
 
     def __post_init__(self) -> None:
         if self.image.ndim != 3 or self.image.shape[2] != 3:

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.sim.events import Person
-from daaam_cli.sim.objects import PERSON_CLASS, PERSON_HALF_XY, PERSON_HEIGHT_M
+from daaam_cli.sim.objects import PERSON_CLASS, person_rest_bounds
 from daaam_cli.sim.scene import Scene
 
 FORMAT = "daaam.sim.ground_truth"
@@ -101,17 +101,18 @@ def build_ground_truth(*, scene: Scene, person: Person | None, agent: list[dict]
             "visible_pixels_total": visibility.total_pixels(obj.id),
         })
     if person is not None:
+        lo, hi = person_rest_bounds()
         traj = []
         for t in frame_times:
             pose = person.pose(t)
-            if pose is not None:
-                traj.append([_r(t, 6), _r(pose[0]), _r(pose[1]), _r(PERSON_HEIGHT_M / 2)])
+            if pose is not None:  # x, y where it walks; z the centre height of the standing person's box
+                traj.append([_r(t, 6), _r(pose[0]), _r(pose[1]), _r(0.5 * (lo[2] + hi[2]))])
         first_room = scene.room_at(traj[0][1], traj[0][2]) if traj else None
         objects.append({
             "id": person.id, "class": PERSON_CLASS, "color": person.color, "color_rgb": list(person.rgb),
             "description": f"a person in {article(person.color)} {person.color} shirt walking through the "
                            f"{first_room.name if first_room else 'house'}",
-            "size_xyz": [2 * PERSON_HALF_XY[0], 2 * PERSON_HALF_XY[1], PERSON_HEIGHT_M],
+            "size_xyz": _xyz(hi - lo),
             "room": first_room.name if first_room else None, "placements": [], "trajectory": traj,
             "visible_intervals_s": [[_r(a, 6), _r(b, 6)] for a, b in visibility.intervals(person.id)],
             "visible_frames": visibility.visible_frames(person.id),

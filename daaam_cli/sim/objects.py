@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from daaam_cli.sim.primitives import Mesh, box, box_from_bounds, cylinder, frustum, merge, rot_x, rot_y, sphere
+from daaam_cli.sim.primitives import Mesh, box, cylinder, frustum, merge, rot_x, sphere
 
 # Saturated colours that differ in hue (or, for white/black, strongly in lightness), so that a
 # nearest-named-colour classifier in CIELAB recovers them from pixels shaded down to 35 % of
@@ -219,13 +219,12 @@ def build_model(cls: str, rng: np.random.Generator, variant: str = "") -> Object
 # -- the walking person -----------------------------------------------------------------------
 
 PERSON_HEIGHT_M = 1.72
-PERSON_HALF_XY = (0.25, 0.15)
 
 
 def person_mesh(shirt_rgb: tuple[int, int, int], phase_rad: float) -> Mesh:
     """A person in its own frame (facing +y, feet on z = 0); legs and arms swing with ``phase_rad``."""
     swing = 0.45 * np.sin(phase_rad)
-    hip_z, leg_len = 0.88, 0.86
+    hip_z = leg_len = 0.88
     parts = []
     for side, sgn in ((-0.1, 1.0), (0.1, -1.0)):
         leg = box((0.13, 0.14, leg_len), (0, 0, -leg_len / 2), TROUSERS_RGB)
@@ -233,14 +232,11 @@ def person_mesh(shirt_rgb: tuple[int, int, int], phase_rad: float) -> Mesh:
     parts.append(box((0.4, 0.22, 0.58), (0, 0, hip_z + 0.29), shirt_rgb))
     for side, sgn in ((-0.25, -1.0), (0.25, 1.0)):
         arm = box((0.09, 0.09, 0.58), (0, 0, -0.29), shirt_rgb)
-        parts.append(arm.transformed(rot_x(sgn * swing * 0.8) @ rot_y(0.0), (side, 0, hip_z + 0.56)))
+        parts.append(arm.transformed(rot_x(sgn * swing * 0.8), (side, 0, hip_z + 0.56)))
     parts.append(sphere(0.11, (0, 0, PERSON_HEIGHT_M - 0.11), SKIN_RGB, rings=8, segments=12))
     return merge(parts)
 
 
 def person_rest_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """(min_xyz, max_xyz) of the standing person in its own frame."""
     return person_mesh((0, 0, 0), 0.0).bounds()
-
-
-def unit_box(rgb: tuple[int, int, int]) -> Mesh:
-    return box_from_bounds((0, 0, 0), (1, 1, 1), rgb)

@@ -7,7 +7,7 @@ Object ids start at 1 (0 is the background: floor, walls, ceiling).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -161,7 +161,6 @@ class Scene:
     bounds_xy: tuple[float, float, float, float]
     wall_height: float
     free_grid: FreeGrid | None = None
-    events: list[dict] = field(default_factory=list)
 
     def room_at(self, x: float, y: float) -> Room | None:
         for room in self.rooms:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import logging
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -29,8 +28,6 @@ from daaam_cli.sim import names
 from daaam_cli.sim.config import SimConfig
 from daaam_cli.sim.world import T_base_cam_of, check_config, intrinsics_of, sensor_images, static_transforms
 from daaam_cli.sim.writer import RecordingWriter
-
-log = logging.getLogger(__name__)
 
 RECORDING = "recording.mcap"
 GROUND_TRUTH = "ground_truth.json"
@@ -163,7 +160,7 @@ def run_sim(out_dir: Path, cfg: Any, force: bool = False,
     meta = {"seed": str(sim.seed), "config_hash": chash, "producer": f"daaam sim {__version__}"}
     t_render = 0.0
     with RecordingWriter(out_dir / RECORDING, world.intrinsics, sim.compression, with_instance=True,
-                                metadata=meta, library=f"daaam-sim/{__version__}") as rec:
+                         metadata=meta, library=f"daaam-sim/{__version__}") as rec:
         rec.write_static_transforms(sim.time_origin_ns, static_transforms(sim))
         for i in _progress(range(len(frame_times)), len(frame_times), progress):
             r0 = time.perf_counter()
@@ -184,9 +181,9 @@ def run_sim(out_dir: Path, cfg: Any, force: bool = False,
     write_json_atomic(out_dir / QUESTIONS, questions)
     _write_config(out_dir, sim)
     write_json_atomic(out_dir / GROUND_TRUTH, gt)  # last: its config hash marks the set complete
-    classes = {o["class"] for o in gt["objects"]}
+    things = [o for o in gt["objects"] if o["class"] != PERSON_CLASS]
     return SimOutcome(out_dir, False, len(frame_times), frame_times[-1], room_names,
-                      len([o for o in gt["objects"] if o["class"] != PERSON_CLASS]), len(classes),
+                      len(things), len({o["class"] for o in things}),
                       [f"{e['type']} #{e['object_id']}" for e in gt["events"]], len(questions["data"]),
                       time.perf_counter() - t_start, t_render, (out_dir / RECORDING).stat().st_size)
 

@@ -308,50 +308,55 @@ def plan_person_walks(scene: Scene, tour: Tour, person_planner: Planner, count: 
                       rng: np.random.Generator) -> list[Walk]:
     """Walks that cross in front of the robot: each passes a point ahead of the camera mid-way.
 
-    Candidate moments are the middles of the robot's longer drives; the crossing point lies
-    1.5-3 m ahead in the same room, and the walk runs perpendicular to the view on both sides.
+    Candidate moments are the robot's longer drives (their middle first), then its turns on the
+    spot; the crossing point lies 1.5-3 m ahead in the robot's room, and the walk runs
+    perpendicular to the view, up to 2.5 m to each side, clear of walls and furniture.
     """
-    drives = [s for s in tour.segments if s.kind == "drive" and s.t1 - s.t0 > 1.0]
-    drives.sort(key=lambda s: -(s.t1 - s.t0))
+    drives = sorted((s for s in tour.segments if s.kind == "drive" and s.t1 - s.t0 > 1.0), key=lambda s: -(s.t1 - s.t0))
+    turns = sorted((s for s in tour.segments if s.kind == "turn" and s.t1 - s.t0 > 0.5), key=lambda s: -(s.t1 - s.t0))
+    moments = [s.t0 + f * (s.t1 - s.t0) for s in drives for f in (0.5, 0.3, 0.7)]
+    moments += [s.t0 + f * (s.t1 - s.t0) for s in turns for f in (0.5, 0.25, 0.75)]
     walks: list[Walk] = []
-    used: list[tuple[float, float]] = []
-    for seg in drives:
+    for t_mid in moments:
         if len(walks) >= count:
             break
-        t_mid = 0.5 * (seg.t0 + seg.t1)
-        if any(a - 1.0 <= t_mid <= b + 1.0 for a, b in used):
+        if any(w.t0 - 2.0 <= t_mid <= w.t1 + 2.0 for w in walks):
             continue
-        x, y, yaw = seg.pose(t_mid)
-        room = scene.room_at(x, y)
-        if room is None:
-            continue
-        heading = (math.cos(yaw), math.sin(yaw))
-        perp = (-heading[1], heading[0])
-        for ahead in (2.5, 2.0, 3.0, 1.5):
-            p = (x + heading[0] * ahead, y + heading[1] * ahead)
-            if scene.room_at(*p) is not room:
-                continue
-            iy, ix = person_planner.grid.cell(*p)
-            if not person_planner.free[iy, ix]:
-                continue
-            ends = []
-            for sgn in (-1.0, 1.0):
-                best = None
-                for reach in (2.5, 2.0, 1.5, 1.0):
-                    q = (p[0] + sgn * perp[0] * reach, p[1] + sgn * perp[1] * reach)
-                    if person_planner.line_free(p, q):
-                        best = q
-                        break
-                ends.append(best)
-            if ends[0] is None or ends[1] is None:
-                continue
-            a, b = (ends[0], ends[1]) if rng.random() < 0.5 else (ends[1], ends[0])
-            d_a = math.hypot(p[0] - a[0], p[1] - a[1])
-            walk = Walk([a, p, b], t_mid - d_a / speed, speed)
-            if walk.t0 < 0.0:
-                continue
+        walk = _crossing(scene, tour, person_planner, t_mid, speed, rng)
+        if walk is not None:
             walks.append(walk)
-            used.append((walk.t0, walk.t1))
-            break
     walks.sort(key=lambda w: w.t0)
     return walks
+
+
+def _crossing(scene: Scene, tour: Tour, planner: Planner, t_mid: float, speed: float,
+              rng: np.random.Generator) -> Walk | None:
+    x, y, yaw = tour.pose(t_mid)
+    room = scene.room_at(x, y)
+    if room is None:
+        return None
+    heading = (math.cos(yaw), math.sin(yaw))
+    perp = (-heading[1], heading[0])
+    for ahead in (2.5, 2.0, 3.0, 1.5):
+        p = (x + heading[0] * ahead, y + heading[1] * ahead)
+        if scene.room_at(*p) is not room:
+            continue
+        iy, ix = planner.grid.cell(*p)
+        if not planner.free[iy, ix]:
+            continue
+        ends = []
+        for sgn in (-1.0, 1.0):
+            best = None
+            for reach in (2.5, 2.0, 1.5, 1.0):
+                q = (p[0] + sgn * perp[0] * reach, p[1] + sgn * perp[1] * reach)
+                if planner.line_free(p, q):
+                    best = q
+                    break
+            ends.append(best)
+        if ends[0] is None or ends[1] is None:
+            continue
+        a, b = (ends[0], ends[1]) if rng.random() < 0.5 else (ends[1], ends[0])
+        walk = Walk([a, p, b], t_mid - math.hypot(p[0] - a[0], p[1] - a[1]) / speed, speed)
+        if walk.t0 >= 0.0 and walk.t1 <= tour.end_s:
+            return walk
+    return None

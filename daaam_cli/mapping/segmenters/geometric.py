@@ -1,23 +1,28 @@
 """Default segmenter: geometric RGB-D segmentation on the CPU, with no learned weights.
 
-Per frame, at a reduced working resolution (``work_width_px``, 320×240 for 640×480 input):
+Per frame, at a reduced working resolution (``work_width_px``: 320×240 for 640×480 input;
+normals and planes at half of that):
 
 1. Back-project the depth to camera-frame points; normals from smoothed point differences.
-2. Planes by normal-guided one-point RANSAC; each plane's inliers split into connected
-   regions. A region is *background* when it is floor (horizontal, facing up, no points
-   seen below it and within ``floor_height_tol_m`` of the lowest such plane seen so far),
-   ceiling (horizontal, facing down) or wall (vertical and wider or taller than
-   ``wall_min_extent_m``). The up direction comes from the config or is estimated online
-   (camera up vectors, refined by the normals of the dominant horizontal planes), so
-   no axis convention of the world is assumed. Large horizontal foreground regions (table
-   tops, counters) are kept as *support surfaces*: cut from the objects standing on them.
+2. Planes by normal-guided one-point RANSAC, each judged as a whole. *Background*: the
+   floor (horizontal, facing up, nothing seen below it, within ``floor_height_tol_m`` of the
+   lowest such plane seen so far), the ceiling (facing down, above the camera) and walls
+   (vertical, wider than ``wall_min_width_m``, or at least 0.8 m wide and reaching
+   ``wall_min_height_m`` above the floor). Lower vertical planes such as cabinet fronts stay
+   objects. The up direction comes from the caller or is estimated online (camera up
+   vectors, refined by the normals of the dominant horizontal planes), so no axis
+   convention of the world is assumed. Large horizontal foreground planes (table tops,
+   counters; remembered in the world frame, so a table seen at the border still counts) are
+   *support surfaces*: cut from what stands on them, not from their own legs.
 3. The remaining pixels are split at depth discontinuities, concave creases (convex creases
-   such as box corners never cut), chroma-weighted colour edges and support-surface borders;
-   connected components of the rest are grown back into the boundary pixels, tiny ones are
-   dropped, and the label image is upsampled to the input resolution.
+   such as box corners never cut), colour edges in chromaticity (so the shaded faces of one
+   object stay together) and support-surface borders. Connected components of the rest
+   are grown back into the boundary pixels, tiny ones are dropped, and the label image is
+   upsampled to the input resolution. The score favours compact, thick segments with
+   valid depth.
 
-The segmenter keeps a little state across frames (up direction and floor height), so call it
-in frame order; it is deterministic for a given sequence.
+The segmenter keeps a little state across frames (up direction, floor height, support
+surfaces), so call it in frame order; it is deterministic for a given sequence.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ import cv2
 import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
+from daaam_cli.errors import ConfigError
 from daaam_cli.mapping.config import SegmenterConfig
 from daaam_cli.mapping.segment import Segment, scaled_min_area
 
@@ -91,7 +97,12 @@ class GeometricSegmenter:
                  **_context: Any) -> None:
         self.config = config or SegmenterConfig()
         up = up_world if up_world is not None else self.config.up_world
-        self._up_fixed = _unit(np.asarray(up, dtype=np.float64)) if up is not None else None
+        self._up_fixed: np.ndarray | None = None
+        if up is not None:
+            vec = np.asarray(up, dtype=np.float64).reshape(-1)
+            if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) < 1e-6:
+                raise ConfigError(f"segmenter up_world must be a non-zero 3-vector, found {list(vec)}")
+            self._up_fixed = _unit(vec)
         self._cam_up_sum = np.zeros(3)
         self._plane_up_sum = np.zeros(3)
         self._floor_height_w: float | None = None

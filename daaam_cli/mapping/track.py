@@ -470,18 +470,20 @@ class Tracker:
             pb = t.proj_box
             if pb is None:
                 continue
-            margin = 0.25 * max(self._width, self._height)  # the unseen part lies beside the seen one
+            margin = 0.15 * max(self._width, self._height)  # the unseen part lies beside the seen one
             tree = None
             for j in border:
                 db = dboxes[j]
-                if (sim[i, j] < 0.5 and not far[i, j] and db[0] < pb[2] + margin and db[2] > pb[0] - margin
+                if (sim[i, j] <= 1.0 - thresh and not far[i, j] and db[0] < pb[2] + margin and db[2] > pb[0] - margin
                         and db[1] < pb[3] + margin and db[3] > pb[1] - margin):
                     if tree is None:
                         from scipy.spatial import cKDTree
 
                         tree = cKDTree(t.points_world)
                     radius = max(0.04, 0.1 * t.extent_m)
-                    near_d, _ = tree.query(sel[j].points_world, k=1, distance_upper_bound=radius)
+                    q = sel[j].points_world
+                    q = q[:: max(1, len(q) // 100)]  # a hundred points measure the overlap well enough
+                    near_d, _ = tree.query(q, k=1, distance_upper_bound=radius)
                     sim[i, j] = max(sim[i, j], _CONTAINMENT_WEIGHT * float(np.isfinite(near_d).mean()))
         cost = 1.0 - sim
         cost[far] = _INF

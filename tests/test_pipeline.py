@@ -27,8 +27,10 @@ from daaam_cli.core.scene_graph import SceneGraph
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA_PATH = REPO / "docs" / "scene_graph.schema.json"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-# 12 s cover the kitchen, the door and the office: fragments, places and more than one region.
-SIM_ARGS = ("--seed", "1", "--preset", "small", "--duration", "12", "--width", "320", "--height", "240")
+# 20 s cover the kitchen, the door and the office: fragments, places and two regions (at 12 s the
+# kitchen's places cover less than cluster.min_region_area_m2 and it joins the office).
+SIM_ARGS = ("--seed", "1", "--preset", "small", "--duration", "20", "--width", "320", "--height", "240")
+NUM_FRAMES = 200
 EXPORTS = ("scene_graph.json", "scene_graph.graphml", "scene_graph.sparkdsg.json", "scene_graph.png")
 
 
@@ -104,7 +106,7 @@ def test_every_stage_writes_readable_artifacts(run_dir: Path):
     from daaam_cli.describe import stage as ds
 
     frames = read_table(run_dir / layout.FRAMES, FRAMES_FORMAT, FRAMES_MAJOR, columns=["frame_index"])
-    assert frames.num_rows == 120
+    assert frames.num_rows == NUM_FRAMES
     tables = {
         layout.MAP_OBSERVATIONS: mt.OBS_FORMAT, layout.MAP_FRAGMENTS: mt.FRAG_FORMAT,
         layout.MAP_PLACES: mt.PLACES_FORMAT, layout.MAP_PLACE_EDGES: mt.EDGES_FORMAT,
@@ -112,7 +114,7 @@ def test_every_stage_writes_readable_artifacts(run_dir: Path):
         layout.DESCRIBE_DESCRIPTIONS: ds.DESC_FORMAT, layout.DESCRIBE_PLACES: ds.PLACE_DESC_FORMAT,
     }
     rows = {rel: read_table(run_dir / rel, fmt, 1).num_rows for rel, fmt in tables.items()}
-    assert rows[layout.MAP_TRAJECTORY] == 120
+    assert rows[layout.MAP_TRAJECTORY] == NUM_FRAMES
     for rel in (layout.MAP_OBSERVATIONS, layout.MAP_FRAGMENTS, layout.MAP_PLACES, layout.MAP_PLACE_EDGES,
                 layout.DESCRIBE_SELECTIONS, layout.DESCRIBE_DESCRIPTIONS):
         assert rows[rel] > 0, f"{rel} is empty"

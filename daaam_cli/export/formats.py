@@ -176,8 +176,12 @@ def horizontal_basis(up_world: np.ndarray) -> np.ndarray:
     return np.stack([e1, e2])
 
 
-def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None = None, dpi: int = 130) -> None:
-    """Top-down picture: background footprint, places graph, regions, objects, trajectory."""
+def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None = None, dpi: int = 130,
+              max_labels: int = 40) -> None:
+    """Top-down picture: background footprint, places graph, regions, objects, trajectory.
+
+    Only the ``max_labels`` most observed objects are labelled (the rest are small grey marks).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -191,7 +195,8 @@ def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None =
     fig, ax = plt.subplots(figsize=(10, 10))
     if background_xyz is not None and len(background_xyz):
         bg = flat(background_xyz)
-        ax.hist2d(bg[:, 0], bg[:, 1], bins=200, cmap="Greys", cmin=1, alpha=0.6)
+        ax.scatter(bg[:, 0], bg[:, 1], s=0.3, color="0.75", alpha=0.5, zorder=0, rasterized=True,
+                   label="background surface")
     cmap = plt.get_cmap("tab20")
     region_color = {r.id: cmap(k % 20) for k, r in enumerate(graph.regions)}
     place_xy = {p.id: flat(p.position_xyz)[0] for p in graph.places}
@@ -210,16 +215,20 @@ def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None =
         traj = flat([a.position_xyz for a in graph.agent])
         ax.plot(traj[:, 0], traj[:, 1], color="tab:red", lw=1.2, alpha=0.8, label="trajectory", zorder=3)
         ax.scatter(*traj[0], marker="o", color="tab:red", s=40, zorder=4)
+    # Label the most observed objects only, so the picture stays readable on big graphs.
+    labelled = {o.id for o in sorted(graph.objects, key=lambda o: -o.num_observations)[:max_labels]}
     for o in graph.objects:
         xy = flat(o.position_xyz)[0]
-        ax.scatter(*xy, marker="s" if not o.dynamic else "^", s=22, color="black", zorder=4)
-        label = " ".join(o.description.split()[:4])
-        ax.annotate(f"{o.id}: {label}", xy, fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=4)
+        ax.scatter(*xy, marker="s" if not o.dynamic else "^", s=22 if o.id in labelled else 8,
+                   color="black" if o.id in labelled else "0.45", zorder=4)
+        if o.id in labelled:
+            label = " ".join(o.description.split()[:3])
+            ax.annotate(f"{o.id}: {label}", xy, fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=4)
     ax.set_aspect("equal")
     ax.set_xlabel("m")
     ax.set_ylabel("m")
     ax.set_title(f"daaam scene graph: {len(graph.objects)} objects, {len(graph.places)} places, "
-                 f"{len(graph.regions)} regions")
+                 f"{len(graph.regions)} regions (top view; square = object, triangle = dynamic)")
     ax.legend(loc="lower right")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")

@@ -29,6 +29,7 @@ def test_graphml_opens_in_networkx_and_igraph(tmp_path):
     expected_nodes = len(g.objects) + len(g.places) + len(g.regions) + len(g.agent)
     assert nxg.number_of_nodes() == ig.vcount() == expected_nodes
     assert nxg.number_of_edges() == ig.ecount()
+    assert set(ig.vs["id"]) == set(nxg.nodes)
     mug = nxg.nodes["object:1"]
     assert mug["description"] == "a red mug"
     assert json.loads(mug["observation_timeline"]) == [[2.0, 5.0], [15.0, 20.0]]

@@ -44,12 +44,16 @@ def to_networkx(graph: SceneGraph) -> Any:
     data = graph.to_dict(with_features=False)
     g = nx.Graph(format="daaam.scene_graph.graphml", schema_version=data["schema_version"],
                  time_origin_ns=str(data["time_origin_ns"]), up_world=_scalar(data["up_world"]))
+    def attrs(item: dict[str, Any]) -> dict[str, Any]:
+        # the scene-graph id becomes `sg_id`: an attribute named `id` clashes with GraphML's node id in igraph
+        return {("sg_id" if k == "id" else k): _scalar(v) for k, v in item.items()}
+
     for o in data["objects"]:
-        g.add_node(f"object:{o['id']}", layer="object", **{k: _scalar(v) for k, v in o.items()})
+        g.add_node(f"object:{o['id']}", layer="object", **attrs(o))
     for p in data["places"]:
-        g.add_node(f"place:{p['id']}", layer="place", **{k: _scalar(v) for k, v in p.items()})
+        g.add_node(f"place:{p['id']}", layer="place", **attrs(p))
     for r in data["regions"]:
-        g.add_node(f"region:{r['id']}", layer="region", **{k: _scalar(v) for k, v in r.items()})
+        g.add_node(f"region:{r['id']}", layer="region", **attrs(r))
         for pid in r["place_ids"]:
             g.add_edge(f"region:{r['id']}", f"place:{pid}", kind="region_place")
         for oid in r["object_ids"]:

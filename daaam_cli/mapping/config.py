@@ -76,6 +76,10 @@ class SegmenterConfig:
 class TrackerConfig:
     """BoT-SORT-style association of segments across frames, compensated by the known poses."""
 
+    association: str = field(default="auto", metadata=doc(
+        "'botsort' (default for real segmenters), 'ground_truth' (track id = the segment's ground-truth id; "
+        "for ablations with the simulator's oracle) or 'auto' (ground_truth with the oracle segmenter, else "
+        "botsort)."))
     track_buffer: int = field(default=30, metadata=doc(
         "Frames a lost track is kept for re-identification before it is removed (authors: 30)."))
     min_obs_per_track: int = field(default=8, metadata=doc(

@@ -90,7 +90,19 @@ class MapStep:
         if self.up_world is not None:
             context["up_world"] = tuple(float(v) for v in self.up_world)
         self.segmenter = make_segmenter(self.cfg.segmenter, **context)
-        self.tracker = Tracker(self.cfg.tracker)
+        association = self.cfg.tracker.association
+        if association == "auto":
+            association = "ground_truth" if self.cfg.segmenter.name == "oracle" else "botsort"
+        if association not in ("botsort", "ground_truth"):
+            from daaam_cli.errors import ConfigError
+
+            raise ConfigError(f"map.tracker.association '{association}' is not one of auto, botsort, ground_truth")
+        if association == "ground_truth":
+            from daaam_cli.mapping.gt_tracker import GroundTruthTracker
+
+            self.tracker: Tracker | GroundTruthTracker = GroundTruthTracker()
+        else:
+            self.tracker = Tracker(self.cfg.tracker)
         self.lifter = FragmentAccumulator(self.cfg.lift)
         self.background = BackgroundVolume(self.cfg.background)
         self.rows: list[ObservationRow] = []

@@ -145,6 +145,7 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
         ("position error median / mean (m)", f"{f('position_error_median_m')} / {f('position_error_mean_m')}"),
         ("first-seen error median / mean (s)", f"{f('first_seen_error_median_s', 2)} / {f('first_seen_error_mean_s', 2)}"),
         ("last-seen error median / mean (s)", f"{f('last_seen_error_median_s', 2)} / {f('last_seen_error_mean_s', 2)}"),
+        ("colour named in the description (matched)", f("colour_accuracy", pct=True)),
         ("counting accuracy (classes exact)", f("counting_accuracy", pct=True)),
         ("counting mean abs error", f("counting_mean_abs_error", 2)),
     ]

@@ -200,6 +200,7 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
     first_err: list[float] = []
     last_err: list[float] = []
     rows: list[dict[str, Any]] = []
+    colour_hits: list[bool] = []
     for gi, g in enumerate(considered):
         row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "description": g.description,
                                "visible_s": round(g.visible_s, 3), "graph_id": None}
@@ -212,7 +213,11 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
                 first_err.append(fe)
             if le is not None:
                 last_err.append(le)
+            texts = [o.description] + [h.description for h in o.history]
+            colour_ok = bool(g.color) and any(_class_pattern(g.color).search(t.lower()) for t in texts)
+            colour_hits.append(colour_ok)
             row.update(graph_id=o.id, graph_description=o.description, distance_m=round(d, 4),
+                       colour_named=colour_ok,
                        first_seen_error_s=None if fe is None else round(fe, 3),
                        last_seen_error_s=None if le is None else round(le, 3))
         rows.append(row)
@@ -258,6 +263,7 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
         "position_error_median_m": _stat(pos_err, "median"), "position_error_mean_m": _stat(pos_err, "mean"),
         "first_seen_error_median_s": _stat(first_err, "median"), "first_seen_error_mean_s": _stat(first_err, "mean"),
         "last_seen_error_median_s": _stat(last_err, "median"), "last_seen_error_mean_s": _stat(last_err, "mean"),
+        "colour_accuracy": (sum(colour_hits) / len(colour_hits)) if colour_hits else None,
         "counting_accuracy": (sum(1 for c in counting.values() if c["correct"]) / len(counting)) if counting else None,
         "counting_mean_abs_error": _stat([float(c["abs_error"]) for c in counting.values()], "mean"),
         **{f"retrieval_top{k}": retrieval[f"top{k}"] for k in retrieval_k},

@@ -315,3 +315,42 @@ def test_oracle_fragments_cover_the_visible_objects(sim_dir: Path, tmp_path: Pat
     assert len(visible) >= 8
     covered = visible & set(frag_gt)
     assert len(covered) / len(visible) >= 0.9, f"not covered: {sorted(visible - covered)}"
+
+
+def test_every_fragment_gets_descriptions_and_features(run_dir: Path):
+    frags = read_table(run_dir / layout.MAP_FRAGMENTS, mt.FRAG_FORMAT, mt.MAJOR)
+    from daaam_cli.describe import stage as ds
+
+    desc = read_table(run_dir / layout.DESCRIBE_DESCRIPTIONS, ds.DESC_FORMAT, ds.MAJOR)
+    assert set(frags.column("fragment_id").to_pylist()) == set(desc.column("fragment_id").to_pylist())
+    feats = desc.column("feature").to_pylist()
+    assert all(len(f) == 384 and abs(np.linalg.norm(f) - 1) < 1e-3 for f in feats)
+    assert all(t.strip() for t in desc.column("text").to_pylist())
+    sel = read_table(run_dir / layout.DESCRIBE_SELECTIONS, ds.SEL_FORMAT, ds.MAJOR)
+    # each (window, fragment) described exactly once, from a frame where it was observed
+    pairs = list(zip(sel.column("window_index").to_pylist(), sel.column("fragment_id").to_pylist(), strict=True))
+    assert len(pairs) == len(set(pairs)) == desc.num_rows
+    obs = read_table(run_dir / layout.MAP_OBSERVATIONS, mt.OBS_FORMAT, mt.MAJOR)
+    seen = set(zip(obs.column("frame_index").to_pylist(), obs.column("fragment_id").to_pylist(), strict=True))
+    assert all(p in seen for p in zip(sel.column("frame_index").to_pylist(), sel.column("fragment_id").to_pylist(),
+                                      strict=True))
+
+
+def test_region_summaries_come_from_the_configured_llm(run_dir: Path, tmp_path: Path, daaam):
+    import shutil
+
+    from fake_llm_server import FakeLLMServer, content
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    graph = SceneGraph.from_dict(json.loads((run / layout.SCENE_GRAPH).read_text()))
+    replies = [content('{"name": "kitchen", "summary": "A kitchen with a table and mugs."}')
+               for _ in graph.regions]
+    with FakeLLMServer(replies) as server:
+        rc, _, err = daaam("cluster", run, "--force", "--set", f"query.base_url={server.base_url}")
+        assert rc == 0, err
+        prompts = [r["messages"][0]["content"] for r in server.requests]
+    after = SceneGraph.from_dict(json.loads((run / layout.SCENE_GRAPH).read_text()))
+    assert len(prompts) == len(after.regions) >= 1
+    assert all(r.name == "kitchen" and r.description.startswith("A kitchen") for r in after.regions)
+    assert any(o.description in prompts[0] for o in after.objects)

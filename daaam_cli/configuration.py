@@ -145,21 +145,20 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
-def _prune_unknown(cls: type, data: dict[str, Any], path: str = "") -> dict[str, Any]:
+def _prune_unknown(cls: type, data: dict[str, Any], path: str = "", dropped: list[str] | None = None) -> dict[str, Any]:
     """Drop keys the dataclass does not know (a run's saved config from another daaam version)."""
-    import logging
-
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     out: dict[str, Any] = {}
     for key, value in data.items():
         where = f"{path}.{key}" if path else str(key)
         if key not in names:
-            logging.getLogger(__name__).warning("ignoring saved config key '%s' (not known to this daaam)", where)
+            if dropped is not None:
+                dropped.append(where)
             continue
         tp = hints[key]
         if dataclasses.is_dataclass(tp) and isinstance(value, dict):
-            value = _prune_unknown(tp, value, where)  # type: ignore[arg-type]
+            value = _prune_unknown(tp, value, where, dropped)  # type: ignore[arg-type]
         out[key] = value
     return out
 
@@ -178,7 +177,14 @@ def load_config(
 
     data = _read_yaml(DEFAULT_CONFIG_PATH) if DEFAULT_CONFIG_PATH.exists() else {}
     if base:  # a run's saved config: written by daaam, possibly an older one
-        data = _merge(data, _prune_unknown(DaaamConfig, base))
+        import logging
+
+        dropped: list[str] = []
+        data = _merge(data, _prune_unknown(DaaamConfig, base, dropped=dropped))
+        if dropped:
+            logging.getLogger(__name__).warning(
+                "the run's saved config has %d key(s) this daaam does not know, ignored: %s",
+                len(dropped), ", ".join(dropped))
     if path is not None:
         data = _merge(data, _read_yaml(Path(path)))
     for text in overrides:

@@ -19,19 +19,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from daaam_cli.configuration import doc
+
 
 @dataclass
-class FactorGraphConfigValues:
-    """Noise parameters (standard deviations) of the factors."""
+class FactorGraphConfig:
+    """Noise models (standard deviations) of the factors, and the solver's iteration limit."""
 
-    prior_rot_sigma_rad: float = 0.05
-    prior_trans_sigma_m: float = 0.10
-    odom_rot_sigma_rad: float = 0.01
-    odom_trans_sigma_m: float = 0.02
-    obs_bearing_sigma_rad: float = 0.05
-    obs_range_sigma_m: float = 0.10
-    huber_k: float = 1.345
-    max_iterations: int = 50
+    prior_rot_sigma_rad: float = field(default=0.05, metadata=doc("Pose prior rotation sigma, radians."))
+    prior_trans_sigma_m: float = field(default=0.10, metadata=doc("Pose prior translation sigma, metres."))
+    odom_rot_sigma_rad: float = field(default=0.01, metadata=doc("Between-factor rotation sigma, radians."))
+    odom_trans_sigma_m: float = field(default=0.02, metadata=doc("Between-factor translation sigma, metres."))
+    obs_bearing_sigma_rad: float = field(default=0.05, metadata=doc("Landmark bearing sigma, radians."))
+    obs_range_sigma_m: float = field(default=0.10, metadata=doc("Landmark range sigma, metres."))
+    huber_k: float = field(default=1.345, metadata=doc("Huber threshold of the robust landmark noise (in sigmas)."))
+    max_iterations: int = field(default=50, metadata=doc("Levenberg–Marquardt iterations."))
 
 
 @dataclass
@@ -54,7 +56,7 @@ class OptimizationResult:
     landmark_observed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (M,)
 
 
-def _noise(cfg: FactorGraphConfigValues):  # type: ignore[no-untyped-def]
+def _noise(cfg: FactorGraphConfig):  # type: ignore[no-untyped-def]
     import gtsam
 
     prior = gtsam.noiseModel.Diagonal.Sigmas(np.array([cfg.prior_rot_sigma_rad] * 3 + [cfg.prior_trans_sigma_m] * 3))
@@ -68,7 +70,7 @@ def build_graph(
     T_world_cam: np.ndarray,
     landmarks_xyz: np.ndarray,
     observations: list[Observation],
-    cfg: FactorGraphConfigValues,
+    cfg: FactorGraphConfig,
 ):  # type: ignore[no-untyped-def]
     """(graph, initial values) for the poses, landmarks and observations."""
     import gtsam
@@ -98,7 +100,7 @@ def optimize(
     T_world_cam: np.ndarray,
     landmarks_xyz: np.ndarray,
     observations: list[Observation],
-    cfg: FactorGraphConfigValues | None = None,
+    cfg: FactorGraphConfig | None = None,
 ) -> OptimizationResult:
     """Batch Levenberg–Marquardt over poses and landmarks.
 
@@ -109,7 +111,7 @@ def optimize(
     import gtsam
     from gtsam.symbol_shorthand import L, X
 
-    cfg = cfg or FactorGraphConfigValues()
+    cfg = cfg or FactorGraphConfig()
     T_world_cam = np.asarray(T_world_cam, dtype=np.float64).reshape(-1, 4, 4)
     landmarks_xyz = np.asarray(landmarks_xyz, dtype=np.float64).reshape(-1, 3)
     observed = np.zeros(len(landmarks_xyz), bool)
@@ -136,10 +138,10 @@ def optimize(
 class IncrementalOptimizer:
     """The same factors in iSAM2, added pose by pose (for the realtime runner)."""
 
-    def __init__(self, cfg: FactorGraphConfigValues | None = None):
+    def __init__(self, cfg: FactorGraphConfig | None = None):
         import gtsam
 
-        self.cfg = cfg or FactorGraphConfigValues()
+        self.cfg = cfg or FactorGraphConfig()
         self._prior, self._odom, self._obs = _noise(self.cfg)
         self.isam = gtsam.ISAM2(gtsam.ISAM2Params())
         self._last_pose: object | None = None

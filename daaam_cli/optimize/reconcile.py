@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from daaam_cli.configuration import doc
+
 
 @dataclass
 class FragmentRecord:
@@ -44,11 +46,14 @@ class FragmentRecord:
 
 @dataclass
 class ReconcileParams:
-    min_cosine: float = 0.55
-    overlap_factor: float = 0.5
-    min_merge_distance_m: float = 0.25
-    min_box_iou: float = 0.25
-    max_size_ratio: float = 2.5
+    """Thresholds of the merge test (see the module docstring)."""
+
+    min_cosine: float = field(default=0.55, metadata=doc("Minimum feature cosine to merge."))
+    overlap_factor: float = field(default=0.5, metadata=doc(
+        "Merge when centroids are closer than this × the larger extent..."))
+    min_merge_distance_m: float = field(default=0.25, metadata=doc("... or closer than this, metres ..."))
+    min_box_iou: float = field(default=0.25, metadata=doc("... or their 3D boxes overlap at least this IoU."))
+    max_size_ratio: float = field(default=2.5, metadata=doc("Sizes must agree within this ratio."))
 
 
 @dataclass

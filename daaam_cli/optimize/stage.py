@@ -37,8 +37,8 @@ def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, fl
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     from daaam_cli.describe import stage as ds
-    from daaam_cli.optimize.factor_graph import FactorGraphConfigValues, Observation, optimize
-    from daaam_cli.optimize.reconcile import FragmentRecord, ReconcileParams, reconcile
+    from daaam_cli.optimize.factor_graph import Observation, optimize
+    from daaam_cli.optimize.reconcile import FragmentRecord, reconcile
 
     run = RunDir(run_path)
     rec = run.require_stage("describe")
@@ -92,10 +92,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         fg_info: dict[str, Any] = {"enabled": bool(oc.enabled)}
         poses_opt = traj_T[keep]
         if oc.enabled and len(keep):
-            values = FactorGraphConfigValues(oc.prior_rot_sigma_rad, oc.prior_trans_sigma_m, oc.odom_rot_sigma_rad,
-                                             oc.odom_trans_sigma_m, oc.obs_bearing_sigma_rad, oc.obs_range_sigma_m,
-                                             oc.huber_k, oc.max_iterations)
-            res = optimize(traj_T[keep], init, observations, values)
+            res = optimize(traj_T[keep], init, observations, oc.factor_graph)
             poses_opt = res.T_world_cam
             for n, k in enumerate(static_idx):
                 delta[k] = res.landmarks_xyz[n] - init[n]
@@ -135,9 +132,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 first_seen_s=float(t_obs.min()) if t_obs.size else 0.0,
                 last_seen_s=float(t_obs.max()) if t_obs.size else 0.0,
                 num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows))
-        params = ReconcileParams(oc.min_cosine, oc.overlap_factor, oc.min_merge_distance_m, oc.min_box_iou,
-                                 oc.max_size_ratio)
-        merged = reconcile(records, params)
+        merged = reconcile(records, oc.reconcile)
         gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
         t_rec = time.perf_counter()
         objects = [{

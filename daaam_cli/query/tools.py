@@ -40,6 +40,8 @@ def object_record(o: ObjectNode) -> dict[str, Any]:
         "region_id": o.region_id,
         "dynamic": o.dynamic,
         "trajectory": [[round(float(x), 3) for x in row] for row in o.trajectory[:: max(1, len(o.trajectory) // 20)]],
+        "fragment_ids": [int(f) for f in o.fragment_ids],
+        "num_observations": int(o.num_observations),
     }
 
 

@@ -90,6 +90,8 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "T_world_cam": [np.asarray(p[2]).ravel().tolist() for p in result.poses],
     }, schema=mt.trajectory_schema()), _header(mt.TRAJ_FORMAT, cfg_hash))
     mesh = result.background.extract_mesh()
+    if mesh.has_vertex_colors():  # TSDF colour averages can overshoot [0, 1] slightly
+        mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors), 0.0, 1.0))
     with atomic_path(run / layout.MAP_BACKGROUND_MESH) as tmp:
         ply = tmp.with_suffix(".ply")
         if not o3d.io.write_triangle_mesh(str(ply), mesh):

@@ -194,3 +194,22 @@ def test_fragment_points_are_capped():
         acc.add(k, k, 1, mask, RGBDFrame(k, k, T, K, rgb, depth))
     (fr,) = acc.finalize()
     assert fr.num_points == 500
+
+
+def test_merge_tracks_folds_observations_in_frame_order():
+    from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
+    from daaam_cli.mapping.lift import FragmentAccumulator
+
+    K = CameraIntrinsics(100.0, 100.0, 32.0, 24.0, 64, 48)
+    depth = np.full((48, 64), 2.0, np.float32)
+    mask = np.zeros((48, 64), bool)
+    mask[16:32, 24:40] = True
+    acc = FragmentAccumulator()
+    for i in range(10):
+        frame = RGBDFrame(i, i * 100, np.eye(4), K, np.zeros((48, 64, 3), np.uint8), depth)
+        acc.add(i, i * 100, 1 if i % 2 == 0 else 2, mask, frame)
+    acc.merge_tracks(2, 1)
+    frags = acc.finalize(min_obs=8)
+    assert len(frags) == 1 and frags[0].num_obs == 10
+    assert frags[0].obs_frame_index.tolist() == list(range(10))
+    np.testing.assert_allclose(frags[0].centroid_xyz[2], 2.0, atol=0.05)

@@ -300,6 +300,37 @@ class FragmentAccumulator:
         keep &= np.abs(d - med) <= band
         return np.sort(flat[keep])
 
+    def merge_tracks(self, src_track: int, dst_track: int) -> None:
+        """Fold ``src_track``'s observations into ``dst_track`` (the tracker found one object
+        under two ids); observation order stays by frame."""
+        src = self._tracks.pop(src_track, None)
+        if src is None or src_track == dst_track:
+            if src is not None:
+                self._tracks[src_track] = src
+            return
+        dst = self._tracks.get(dst_track)
+        if dst is None:
+            self._tracks[dst_track] = src
+            return
+        self._compact(src)
+        self._compact(dst)
+        n_dst = len(dst.frame_index)
+        order = np.argsort(np.asarray(dst.frame_index + src.frame_index), kind="stable")
+        new_pos = np.empty(order.size, dtype=np.int64)
+        new_pos[order] = np.arange(order.size)
+        for name in ("frame_index", "stamp_ns", "centroid", "pixel_area", "bbox", "extent"):
+            combined = getattr(dst, name) + getattr(src, name)
+            setattr(dst, name, [combined[k] for k in order])
+        chunks = []
+        if dst.store is not None:
+            dst.store.last_obs = new_pos[dst.store.last_obs]
+            chunks.append(dst.store)
+        if src.store is not None:
+            src.store.last_obs = new_pos[src.store.last_obs + n_dst]
+            chunks.append(src.store)
+        dst.store = _merge_chunks(chunks) if chunks else None
+        self._compact(dst)
+
     def _compact(self, state: _TrackState) -> None:
         chunks = ([state.store] if state.store is not None else []) + state.pending
         if not chunks:

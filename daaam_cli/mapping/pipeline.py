@@ -127,6 +127,7 @@ class MapStep:
         segments = self.segmenter.segment(frame) if valid else []
         t = self._tick("segment", t)
         tracked = self.tracker.step(frame, segments)
+        self._fold_duplicates()
         t = self._tick("track", t)
         rows = []
         exclude = np.zeros(frame.depth_m.shape, bool)
@@ -147,6 +148,17 @@ class MapStep:
         self._views.append(self._view(frame))
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
+
+    def _fold_duplicates(self) -> None:
+        """Tracks the tracker merged as duplicates of one object: move their observations over."""
+        for info in getattr(self.tracker, "removed", []):
+            into = getattr(info, "merged_into", None)
+            if into is None:
+                continue
+            self.lifter.merge_tracks(info.track_id, into)
+            for row in self.rows:
+                if row.track_id == info.track_id:
+                    row.track_id = into
 
     @staticmethod
     def _view(frame: RGBDFrame, scale: int = 16) -> _PlaceView:

@@ -58,10 +58,27 @@ class MapResult:
     timings_ms: dict[str, list[float]]
     tracker_counts: dict[str, int]
     frames_without_depth: int
+    floor_fragments_dropped: int = 0
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
         return int(np.bincount(ids).argmax()) if ids else -1
+
+
+def drop_floor_fragments(fragments: list[Fragment], places: PlacesResult,
+                         max_height_m: float) -> tuple[list[Fragment], int]:
+    """Drop fragments whose points all lie within ``max_height_m`` of the floor (they are floor)."""
+    if max_height_m <= 0 or not places.floor_found:
+        return fragments, 0
+    up = np.asarray(places.up_world, dtype=np.float64)
+    kept = []
+    for f in fragments:
+        if len(f.points_xyz) and not f.is_dynamic:
+            h = np.asarray(f.points_xyz, dtype=np.float64) @ up - places.floor_height_m
+            if np.percentile(h, 98) <= max_height_m:
+                continue
+        kept.append(f)
+    return kept, len(fragments) - len(kept)
 
 
 @dataclass
@@ -180,11 +197,15 @@ class MapStep:
         T = np.stack([p[2] for p in self.poses]) if self.poses else np.zeros((0, 4, 4))
         places = extract_places(surface.points_xyz, surface.normals_xyz, T, self.up_world, obstacles,
                                 self.cfg.places)
+        fragments, dropped = drop_floor_fragments(fragments, places, self.cfg.floor_fragment_max_height_m)
+        track_to_fragment = {f.track_id: f.fragment_id for f in fragments}
         seen = self._place_visibility(places)
         self._tick("places", t)
-        return MapResult(fragments, track_to_fragment, self.rows, places, seen, self.background, self.poses,
-                         dict(self.timings_ms), dict(vars(self.tracker.counts)),
-                         self.frames_without_depth)
+        result = MapResult(fragments, track_to_fragment, self.rows, places, seen, self.background, self.poses,
+                           dict(self.timings_ms), dict(vars(self.tracker.counts)),
+                           self.frames_without_depth)
+        result.floor_fragments_dropped = dropped
+        return result
 
     def _place_visibility(self, places: PlacesResult) -> dict[int, tuple[int, int, int]]:
         """First/last stamp at which each place's floor point was in view and not occluded."""

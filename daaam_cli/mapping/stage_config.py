@@ -25,5 +25,8 @@ class MapConfig:
         "Integrate every n-th processed frame into the background volume."))
     place_visibility_depth_m: float = field(default=4.0, metadata=doc(
         "A place counts as observed in a frame when its floor point is in view within this range, metres."))
+    floor_fragment_max_height_m: float = field(default=0.05, metadata=doc(
+        "Fragments lying entirely within this height of the floor (floor texture, rug edges, the floor "
+        "itself split off by the segmenter) are dropped as background. 0 keeps them."))
     debug_images: int = field(default=0, metadata=doc(
         "Write this many overlay pictures of fragments and track ids to RUN/map/debug/."))

@@ -182,9 +182,10 @@ def load_config(
         dropped: list[str] = []
         data = _merge(data, _prune_unknown(DaaamConfig, base, dropped=dropped))
         if dropped:
+            more = f" and {len(dropped) - 3} more" if len(dropped) > 3 else ""
             logging.getLogger(__name__).warning(
-                "the run's saved config has %d key(s) this daaam does not know, ignored: %s",
-                len(dropped), ", ".join(dropped))
+                "ignoring %d key(s) of the run's saved config unknown to this daaam: %s%s",
+                len(dropped), ", ".join(dropped[:3]), more)
     if path is not None:
         data = _merge(data, _read_yaml(Path(path)))
     for text in overrides:

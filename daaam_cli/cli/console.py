@@ -18,8 +18,9 @@ def setup_logging(verbose: int) -> None:
     from rich.logging import RichHandler
 
     level = logging.WARNING if verbose <= 0 else logging.INFO if verbose == 1 else logging.DEBUG
-    logging.basicConfig(level=level, format="%(message)s", handlers=[RichHandler(console=console, show_path=False)],
-                        force=True)
+    handler = RichHandler(console=console, show_path=False)
+    handler.setLevel(level)
+    logging.basicConfig(level=level, format="%(message)s", handlers=[handler], force=True)
 
 
 def track(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:

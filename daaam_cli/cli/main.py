@@ -653,6 +653,9 @@ def main(argv: list[str] | None = None) -> int:
         result = cmd.main(args=args, prog_name="daaam", standalone_mode=False)
         return int(result or 0) if isinstance(result, int) else 0
     except DaaamError as exc:
+        from daaam_cli.cli.options import log_failure
+
+        log_failure(str(exc))
         if debug:
             import traceback
 
@@ -682,7 +685,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # a bug: say so, keep the traceback behind --debug
+    except Exception as exc:  # a bug: say so, keep the traceback behind --debug and in RUN/run.log
+        from daaam_cli.cli.options import log_failure
+
+        log_failure(f"internal error: {type(exc).__name__}: {exc}")
         if debug:
             raise
         print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import inspect
+import logging
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,12 +32,49 @@ class GlobalOptions:
 
         base = None
         if run is not None:
+            attach_run_log(Path(run))
             saved = Path(run) / "config.yaml"
             if saved.is_file():
                 import yaml
 
                 base = yaml.safe_load(saved.read_text()) or None
         return load_config(self.config, self.set, base=base)
+
+
+class _RunLogHandler(logging.Handler):
+    """Appends DEBUG-level records to RUN/run.log once the run directory exists."""
+
+    def __init__(self, run: Path):
+        super().__init__(logging.DEBUG)
+        self.path = run / "run.log"
+        self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if not self.path.parent.is_dir():
+            return
+        try:
+            with self.path.open("a", encoding="utf-8") as fh:
+                fh.write(self.format(record) + "\n")
+        except OSError:
+            pass
+
+
+def attach_run_log(run: Path) -> None:
+    """Log everything (tracebacks of failures included) to RUN/run.log from now on."""
+    root = logging.getLogger()
+    if any(isinstance(h, _RunLogHandler) and h.path.parent == run for h in root.handlers):
+        return
+    root.addHandler(_RunLogHandler(run))
+    root.setLevel(min(root.level or logging.WARNING, logging.DEBUG))
+    logging.getLogger("daaam").info("daaam %s", " ".join(sys.argv[1:]))
+
+
+def log_failure(message: str) -> None:
+    """Write a failure with its traceback to the run log only (the console gets one line)."""
+    record = logging.getLogger("daaam").makeRecord("daaam", logging.ERROR, __file__, 0, message, (), sys.exc_info())
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, _RunLogHandler):
+            handler.handle(record)
 
 
 _COMMON = [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from daaam_cli.configuration import doc
 
@@ -11,7 +12,7 @@ from daaam_cli.configuration import doc
 class ClusterConfig:
     """Regions from the places graph."""
 
-    method: str = field(default="louvain", metadata=doc(
+    method: Literal["louvain", "greedy"] = field(default="louvain", metadata=doc(
         "Modularity-based community detection: 'louvain' (networkx, seeded) or 'greedy'."))
     resolution: float = field(default=1.0, metadata=doc("Modularity resolution (larger: more, smaller regions)."))
     weight_temperature: float = field(default=0.05, metadata=doc(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from daaam_cli.configuration import doc
 from daaam_cli.models.config import DescriberConfig, EmbedderConfig
@@ -16,7 +17,7 @@ class DescribeConfig:
         "Frames per selection window (the authors' query_interval_frames)."))
     slack: int = field(default=1, metadata=doc("ε of eq. (2): frames selected beyond the greedy cover K*."))
     time_limit_s: float = field(default=10.0, metadata=doc("Time limit of one window's frame selection, seconds."))
-    solver: str = field(default="highs", metadata=doc("Frame-selection solver: 'highs' (highspy) or 'cvxpy'."))
+    solver: Literal["highs", "cvxpy"] = field(default="highs", metadata=doc("Frame-selection solver: 'highs' (highspy) or 'cvxpy'."))
     alpha: float = field(default=0.5, metadata=doc("Weight of the position score in the view quality."))
     min_area_px: float = field(default=300.0, metadata=doc("A_min of the size score tanh(area / (10 A_min))."))
     min_obs_in_window: int = field(default=1, metadata=doc(

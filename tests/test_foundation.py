@@ -198,3 +198,20 @@ def test_algorithms_do_not_import_cli_or_io_layers():
         if rel.parts[0] == "core" and any("typer" in ln or "daaam_cli.artifacts" in ln for ln in imports):
             offenders.append(str(rel))
     assert offenders == []
+
+
+def test_failures_are_logged_with_traceback_in_the_run_log(daaam, tmp_path):
+    import logging
+
+    run = tmp_path / "run"
+    RunDir(run).run_stage("other", "fp", [], lambda: {})
+    try:
+        rc, _, err = daaam("map", run)
+        assert rc == 2 and "no completed 'ingest' stage" in err and "Traceback" not in err
+        log = (run / "run.log").read_text()
+        assert "daaam map" in log and "Traceback" in log and "ArtifactError" in log
+    finally:  # the run-log handler is process-wide: detach it for the other tests
+        root = logging.getLogger()
+        for h in list(root.handlers):
+            if type(h).__name__ == "_RunLogHandler":
+                root.removeHandler(h)

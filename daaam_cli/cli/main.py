@@ -647,6 +647,9 @@ def main(argv: list[str] | None = None) -> int:
     from daaam_cli.errors import DaaamError
 
     args = list(sys.argv[1:] if argv is None else argv)
+    from daaam_cli.cli import options
+
+    options.COMMAND_LINE[:] = args
     debug = "--debug" in args or os.environ.get("DAAAM_DEBUG") == "1"
     cmd = typer.main.get_command(app)
     try:

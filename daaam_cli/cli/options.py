@@ -41,6 +41,9 @@ class GlobalOptions:
         return load_config(self.config, self.set, base=base)
 
 
+COMMAND_LINE: list[str] = []  # the arguments of the running command (set by cli.main.main)
+
+
 class _RunLogHandler(logging.Handler):
     """Appends DEBUG-level records to RUN/run.log once the run directory exists."""
 
@@ -66,7 +69,7 @@ def attach_run_log(run: Path) -> None:
         return
     root.addHandler(_RunLogHandler(run))
     root.setLevel(min(root.level or logging.WARNING, logging.DEBUG))
-    logging.getLogger("daaam").info("daaam %s", " ".join(sys.argv[1:]))
+    logging.getLogger("daaam").info("daaam %s", " ".join(COMMAND_LINE))
 
 
 def log_failure(message: str) -> None:

@@ -309,3 +309,14 @@ class FrameReader:
         rgb = decode_rgb(rows["rgb_encoding"][i], rows["rgb_bytes"][i], w, h)
         depth = decode_depth(rows["depth_encoding"][i], rows["depth_bytes"][i], rows["depth_unit_m"][i], w, h)
         return RGBDFrame(rows["frame_index"][i], int(rows["stamp_ns"][i]), T, intr, rgb, depth, {})
+
+
+def decode_encoded(frame: EncodedFrame, index: int) -> RGBDFrame:
+    """An :class:`EncodedFrame` (as a source yields it) decoded into an :class:`RGBDFrame`."""
+    w, h = frame.intrinsics.width, frame.intrinsics.height
+    extras: dict[str, np.ndarray] = {}
+    if frame.instance_bytes is not None and frame.instance_encoding is not None:
+        extras["instance_ids"] = decode_instance(frame.instance_encoding, frame.instance_bytes, w, h)
+    return RGBDFrame(index, int(frame.stamp_ns), np.asarray(frame.T_world_cam, dtype=np.float64).reshape(4, 4),
+                     frame.intrinsics, decode_rgb(frame.rgb_encoding, frame.rgb_bytes, w, h),
+                     decode_depth(frame.depth_encoding, frame.depth_bytes, frame.depth_unit_m, w, h), extras)

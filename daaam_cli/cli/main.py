@@ -200,11 +200,20 @@ def run(
 def realtime(
     src: Annotated[Path, typer.Argument(help="Recording to replay at its sensor rate.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")],
+    speed: Annotated[float, typer.Option("--speed", help="Replay speed (1 = the recording's own rate).")] = 1.0,
+    on_overrun: Annotated[str, typer.Option(
+        "--on-overrun", help="drop: frames the mapper cannot take are dropped (a live sensor); wait: the replay "
+                             "waits.")] = "drop",
     *,
     opts: GlobalOptions,
 ) -> None:
     """All stages chained through in-process queues at the sensor rate."""
-    _not_built("realtime")
+    from daaam_cli.cli.summaries import print_realtime_summary
+    from daaam_cli.realtime.runner import run_realtime
+
+    cfg = opts.load_config_for(out)
+    summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun)
+    print_realtime_summary(summary, Path(out))
 
 
 @app.command(rich_help_panel="Data")

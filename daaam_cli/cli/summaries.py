@@ -163,3 +163,26 @@ class PipelineProgress:
             out.print(f"\nScene graph: {self.run / 'export'}  (query it: daaam search {self.run} \"red chair\")")
             if exc[0] is None:
                 console.print("", end="")
+
+
+def print_realtime_summary(summary: dict, run: Path) -> None:
+    from rich.table import Table
+
+    from daaam_cli.cli.console import out as console
+
+    r = summary["realtime"]
+    table = Table(title=f"realtime → {run}", show_header=False)
+    table.add_row("frames", f"{r['frames_in']} in at {r['replay_rate_hz']} Hz (recorded at {r['sensor_rate_hz']} Hz), "
+                  f"{r['frames_mapped']} mapped, "
+                  f"{r['frames_dropped']} dropped")
+    table.add_row("time", f"{r['recording_s']} s of recording in {r['wall_s']} s (realtime factor "
+                  f"{r['realtime_factor']})")
+    table.add_row("map", f"{r['map_ms_per_frame_median']} ms/frame median, p95 {r['map_ms_per_frame_p95']} ms")
+    table.add_row("describe", f"{r['windows']} windows, latency {r['window_latency_s_median']} s median, "
+                  f"{r['window_latency_s_max']} s max")
+    stages = summary.get("stages", {})
+    if "cluster" in stages:
+        c = stages["cluster"]
+        table.add_row("scene graph", f"{c.get('objects')} objects, {c.get('places')} places, {c.get('regions')} "
+                      f"regions → {run / 'export'}")
+    console.print(table)

@@ -67,11 +67,16 @@ class DescribeStep:
     def __post_init__(self) -> None:
         self.describer = make_describer(self.cfg.describer)
         self.queue = DescribeQueue.from_config(self.describer, self.cfg.describer)
-        ids = sorted(self.geometry)
-        geoms = [self.geometry[i] for i in ids]
-        self._support = {fid: support_of(k, geoms) for k, fid in enumerate(ids)}
+        self.set_geometry(self.geometry)
         # queue key → (fragment, window, window start ns, window end ns, frame, quality)
         self._meta: dict[int, tuple[int, int, int, int, int, float]] = {}
+
+    def set_geometry(self, geometry: dict[int, FragmentGeometry]) -> None:
+        """The fragments' 3D context (the realtime runner updates it before each window)."""
+        self.geometry = geometry
+        ids = sorted(geometry)
+        geoms = [geometry[i] for i in ids]
+        self._support = {fid: support_of(k, geoms) for k, fid in enumerate(ids)}
 
     def window(self, problem: WindowProblem, start_ns: int, end_ns: int) -> FrameSelection:
         """Select frames of one window and queue its fragments for description."""

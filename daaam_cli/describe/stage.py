@@ -41,20 +41,133 @@ def fragment_points(frags: Any, k: int) -> np.ndarray:
     return np.frombuffer(blob, dtype=np.float32).reshape(-1, 3)
 
 
-def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
+def fragment_geometries(frags: Any, up: np.ndarray, floor_h: float | None) -> dict[int, Any]:
+    """Gravity-aligned geometry of every fragment of the map's fragments table."""
+    from daaam_cli.describe.context import align_to_up, fragment_geometry
+
+    R = align_to_up(up)
+    frag_ids = _col(frags, "fragment_id")
+    centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+    if floor_h is None:  # no floor seen: measure heights from the lowest fragment point
+        lows = [float((fragment_points(frags, k) @ up).min()) for k in range(len(frag_ids))
+                if frags.column("num_points")[k].as_py()]
+        floor_h = min(lows) if lows else 0.0
+    return {int(fid): fragment_geometry(fragment_points(frags, k), centroids[k], R, float(floor_h))
+            for k, fid in enumerate(frag_ids)}
+
+
+def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, descriptions: list[Any],
+                       get_mask_of: Any, t0: float) -> dict[str, Any]:
+    """Place descriptions, embeddings and every describe/ artifact, from finished window
+    descriptions (shared by the batch stage and the realtime runner).
+
+    ``get_mask_of(description) -> (H, W) bool`` gives the mask a description was made from.
+    """
     import pyarrow as pa
 
-    from daaam_cli.describe.context import align_to_up, fragment_geometry
-    from daaam_cli.describe.pipeline import DescribeStep
     from daaam_cli.describe.places import describe_places
-    from daaam_cli.describe.windows import build_window, window_bounds
     from daaam_cli.models.describer import make_describer
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
+
+    t_desc = time.perf_counter()
+    m = load_map(run)
+    reader = frames_artifact.FrameReader(run / layout.FRAMES)
+    first = reader.get(0)
+    size_wh = (first.intrinsics.width, first.intrinsics.height)
+    up = np.asarray(m["places_extra"].get("up_world") or [0, 0, 1], dtype=np.float64)
+    traj_frames = _col(m["traj"], "frame_index")
+    traj_T = np.asarray(m["traj"].column("T_world_cam").to_pylist(), dtype=np.float64).reshape(-1, 4, 4)
+    place_ids = _col(m["places"], "place_id").astype(int).tolist()
+    floor_xyz = np.asarray(m["places"].column("floor_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+    place_size = np.asarray(m["places"].column("size_m").to_pylist(), dtype=np.float64).reshape(-1, 2)
+    place_desc = describe_places(place_ids, floor_xyz, place_size, traj_frames, traj_T, first.intrinsics.K,
+                                 size_wh, reader.get, make_describer(cfg.describe.describer), up,
+                                 cfg.describe.place_views, cfg.describe.place_patch_radius_m,
+                                 cfg.describe.place_max_depth_m, cfg.describe.describer.max_batch)
+    t_places = time.perf_counter()
+
+    text_emb = make_text_embedder(cfg.describe.embedder)
+    image_emb = make_image_embedder(cfg.describe.embedder)
+    record = feature_record(text_emb, image_emb).to_dict()
+    texts = [d.text for d in descriptions]
+    text_vecs = text_emb.embed(texts) if texts else np.zeros((0, int(text_emb.dim)), np.float32)
+    if int(image_emb.dim) and descriptions:
+        image_vecs = image_emb.embed([(reader.get(d.frame_index).rgb, get_mask_of(d)) for d in descriptions])
+        feats = fragment_feature(text_vecs, image_vecs)
+    else:
+        feats = fragment_feature(text_vecs) if texts else text_vecs
+    place_texts = [p.text for p in place_desc]
+    place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
+    t_emb = time.perf_counter()
+
+    def header(fmt: str) -> TableHeader:
+        return TableHeader(fmt, SCHEMA_VERSION, config_hash=section_hash,
+                           extra={"feature_models": record, "describer": step.describer.name})
+
+    write_table(run / layout.DESCRIBE_SELECTIONS, pa.table({
+        "window_index": pa.array([s.window_index for s in step.selections], pa.int32()),
+        "frame_index": pa.array([s.frame_index for s in step.selections], pa.int32()),
+        "fragment_id": pa.array([s.fragment_id for s in step.selections], pa.int32()),
+        "quality": pa.array([s.quality for s in step.selections], pa.float64()),
+    }), header(SEL_FORMAT))
+    write_table(run / layout.DESCRIBE_DESCRIPTIONS, pa.table({
+        "fragment_id": pa.array([d.fragment_id for d in descriptions], pa.int32()),
+        "window_index": pa.array([d.window_index for d in descriptions], pa.int32()),
+        "window_start_ns": pa.array([d.window_start_ns for d in descriptions], pa.int64()),
+        "window_end_ns": pa.array([d.window_end_ns for d in descriptions], pa.int64()),
+        "frame_index": pa.array([d.frame_index for d in descriptions], pa.int32()),
+        "quality": pa.array([d.quality for d in descriptions], pa.float64()),
+        "text": pa.array(texts, pa.string()),
+        "backend": pa.array([step.describer.name] * len(descriptions), pa.string()),
+        "feature": pa.array([np.asarray(f, np.float32).tolist() for f in feats], pa.list_(pa.float32())),
+    }), header(DESC_FORMAT))
+    write_table(run / layout.DESCRIBE_PLACES, pa.table({
+        "place_id": pa.array([p.place_id for p in place_desc], pa.int32()),
+        "text": pa.array(place_texts, pa.string()),
+        "votes": pa.array([p.votes for p in place_desc], pa.int32()),
+        "views": pa.array([p.views for p in place_desc], pa.list_(pa.int32())),
+        "feature": pa.array([np.asarray(f, np.float32).tolist() for f in place_feats], pa.list_(pa.float32())),
+    }), header(PLACE_DESC_FORMAT))
+    described = {d.fragment_id for d in descriptions}
+    obs_frame = _col(m["obs"], "frame_index")
+    summary = {
+        "windows": len(step.windows),
+        "fragments": int(m["frags"].num_rows),
+        "fragments_described": len(described),
+        "descriptions": len(descriptions),
+        "selected_frames": int(sum(w.selected for w in step.windows)),
+        "frames_with_observations": int(len(np.unique(obs_frame))),
+        "places_described": sum(p.votes > 0 for p in place_desc),
+        "places": len(place_desc),
+        "describer": step.describer.name,
+        "describer_batches": step.queue.stats.batch_sizes,
+        "feature_models": record,
+        "selection": {
+            "median_time_ms": round(1e3 * float(np.median([w.time_s for w in step.windows])), 2)
+            if step.windows else 0.0,
+            "max_gap": float(max((w.gap for w in step.windows), default=0.0)),
+            "statuses": sorted({w.status for w in step.windows}),
+        },
+        "timings_s": {"select_and_describe": round(t_desc - t0, 3), "places": round(t_places - t_desc, 3),
+                      "embed": round(t_emb - t_places, 3)},
+        "window_stats": [vars(w) for w in step.windows],
+    }
+    write_json_atomic(run / layout.DESCRIBE_SUMMARY, summary)
+    return {k: v for k, v in summary.items() if k != "window_stats"}
+
+
+def describe_fingerprint(cfg: Any, map_fingerprint: str | None) -> str:
+    return fingerprint_of("describe", config_hash(cfg.describe), map_fingerprint)
+
+
+def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
+    from daaam_cli.describe.pipeline import DescribeStep
+    from daaam_cli.describe.windows import build_window, window_bounds
 
     run = RunDir(run_path)
     map_record = run.require_stage("map")
     section_hash = config_hash(cfg.describe)
-    fingerprint = fingerprint_of("describe", section_hash, map_record.get("fingerprint"))
+    fingerprint = describe_fingerprint(cfg, map_record.get("fingerprint"))
 
     def body() -> dict[str, Any]:
         t0 = time.perf_counter()
@@ -64,16 +177,7 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         first = reader.get(0)
         size_wh = (first.intrinsics.width, first.intrinsics.height)
         up = np.asarray(m["places_extra"].get("up_world") or [0, 0, 1], dtype=np.float64)
-        floor_h = m["places_extra"].get("floor_height_m")
-        R = align_to_up(up)
-        frag_ids = _col(frags, "fragment_id")
-        centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
-        if floor_h is None:  # no floor seen: measure heights from the lowest fragment point
-            lows = [float((fragment_points(frags, k) @ up).min()) for k in range(len(frag_ids))
-                    if frags.column("num_points")[k].as_py()]
-            floor_h = min(lows) if lows else 0.0
-        geometry = {int(fid): fragment_geometry(fragment_points(frags, k), centroids[k], R, float(floor_h))
-                    for k, fid in enumerate(frag_ids)}
+        geometry = fragment_geometries(frags, up, m["places_extra"].get("floor_height_m"))
         obs_frame = _col(obs, "frame_index")
         obs_frag = _col(obs, "fragment_id")
         obs_box = np.asarray(obs.column("box_xyxy").to_pylist(), dtype=np.float64).reshape(-1, 4)
@@ -86,7 +190,6 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
 
         traj_frames = _col(m["traj"], "frame_index")
         traj_stamps = _col(m["traj"], "stamp_ns")
-        traj_T = np.asarray(m["traj"].column("T_world_cam").to_pylist(), dtype=np.float64).reshape(-1, 4, 4)
         step = DescribeStep(cfg.describe, reader.get, get_mask, geometry)
         num_frames = int(traj_frames.max()) + 1 if len(traj_frames) else 0
         for w, (start, stop) in enumerate(window_bounds(num_frames, cfg.describe.window_frames)):
@@ -97,83 +200,10 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             in_win = (traj_frames >= start) & (traj_frames < stop)
             step.window(problem, int(traj_stamps[in_win].min()), int(traj_stamps[in_win].max()))
         descriptions = step.finish()
-        t_desc = time.perf_counter()
 
-        place_ids = _col(m["places"], "place_id").astype(int).tolist()
-        floor_xyz = np.asarray(m["places"].column("floor_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
-        place_size = np.asarray(m["places"].column("size_m").to_pylist(), dtype=np.float64).reshape(-1, 2)
-        place_desc = describe_places(place_ids, floor_xyz, place_size, traj_frames, traj_T, first.intrinsics.K,
-                                     size_wh, reader.get, make_describer(cfg.describe.describer), up,
-                                     cfg.describe.place_views, cfg.describe.place_patch_radius_m,
-                                     cfg.describe.place_max_depth_m, cfg.describe.describer.max_batch)
-        t_places = time.perf_counter()
+        def mask_of(d: Any) -> np.ndarray:
+            return get_mask(int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0]))
 
-        text_emb = make_text_embedder(cfg.describe.embedder)
-        image_emb = make_image_embedder(cfg.describe.embedder)
-        record = feature_record(text_emb, image_emb).to_dict()
-        texts = [d.text for d in descriptions]
-        text_vecs = text_emb.embed(texts) if texts else np.zeros((0, int(text_emb.dim)), np.float32)
-        if int(image_emb.dim) and descriptions:
-            image_vecs = image_emb.embed([(reader.get(d.frame_index).rgb, get_mask(
-                int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0])))
-                for d in descriptions])
-            feats = fragment_feature(text_vecs, image_vecs)
-        else:
-            feats = fragment_feature(text_vecs) if texts else text_vecs
-        place_texts = [p.text for p in place_desc]
-        place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
-        t_emb = time.perf_counter()
-
-        header = lambda fmt: TableHeader(fmt, SCHEMA_VERSION, config_hash=section_hash,  # noqa: E731
-                                         extra={"feature_models": record, "describer": step.describer.name})
-        write_table(run / layout.DESCRIBE_SELECTIONS, pa.table({
-            "window_index": pa.array([s.window_index for s in step.selections], pa.int32()),
-            "frame_index": pa.array([s.frame_index for s in step.selections], pa.int32()),
-            "fragment_id": pa.array([s.fragment_id for s in step.selections], pa.int32()),
-            "quality": pa.array([s.quality for s in step.selections], pa.float64()),
-        }), header(SEL_FORMAT))
-        write_table(run / layout.DESCRIBE_DESCRIPTIONS, pa.table({
-            "fragment_id": pa.array([d.fragment_id for d in descriptions], pa.int32()),
-            "window_index": pa.array([d.window_index for d in descriptions], pa.int32()),
-            "window_start_ns": pa.array([d.window_start_ns for d in descriptions], pa.int64()),
-            "window_end_ns": pa.array([d.window_end_ns for d in descriptions], pa.int64()),
-            "frame_index": pa.array([d.frame_index for d in descriptions], pa.int32()),
-            "quality": pa.array([d.quality for d in descriptions], pa.float64()),
-            "text": pa.array(texts, pa.string()),
-            "backend": pa.array([step.describer.name] * len(descriptions), pa.string()),
-            "feature": pa.array([np.asarray(f, np.float32).tolist() for f in feats], pa.list_(pa.float32())),
-        }), header(DESC_FORMAT))
-        write_table(run / layout.DESCRIBE_PLACES, pa.table({
-            "place_id": pa.array([p.place_id for p in place_desc], pa.int32()),
-            "text": pa.array(place_texts, pa.string()),
-            "votes": pa.array([p.votes for p in place_desc], pa.int32()),
-            "views": pa.array([p.views for p in place_desc], pa.list_(pa.int32())),
-            "feature": pa.array([np.asarray(f, np.float32).tolist() for f in place_feats], pa.list_(pa.float32())),
-        }), header(PLACE_DESC_FORMAT))
-        described = {d.fragment_id for d in descriptions}
-        summary = {
-            "windows": len(step.windows),
-            "fragments": int(len(frag_ids)),
-            "fragments_described": len(described),
-            "descriptions": len(descriptions),
-            "selected_frames": int(sum(w.selected for w in step.windows)),
-            "frames_with_observations": int(len(np.unique(obs_frame))),
-            "places_described": sum(p.votes > 0 for p in place_desc),
-            "places": len(place_desc),
-            "describer": step.describer.name,
-            "describer_batches": step.queue.stats.batch_sizes,
-            "feature_models": record,
-            "selection": {
-                "median_time_ms": round(1e3 * float(np.median([w.time_s for w in step.windows])), 2)
-                if step.windows else 0.0,
-                "max_gap": float(max((w.gap for w in step.windows), default=0.0)),
-                "statuses": sorted({w.status for w in step.windows}),
-            },
-            "timings_s": {"select_and_describe": round(t_desc - t0, 3), "places": round(t_places - t_desc, 3),
-                          "embed": round(t_emb - t_places, 3)},
-            "window_stats": [vars(w) for w in step.windows],
-        }
-        write_json_atomic(run / layout.DESCRIBE_SUMMARY, summary)
-        return {k: v for k, v in summary.items() if k != "window_stats"}
+        return describe_and_write(run, cfg, section_hash, step, descriptions, mask_of, t0)
 
     return run.run_stage("describe", fingerprint, OUTPUTS, body, force=force)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +30,13 @@ class StampChecker:
         self.last_ns = frame.stamp_ns
 
 
-def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False) -> StageOutcome:
-    """Ingest ``src`` into the run directory ``out``."""
+def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
+               on_frame: Callable[[frames_artifact.EncodedFrame, int], None] | None = None) -> StageOutcome:
+    """Ingest ``src`` into the run directory ``out``.
+
+    ``on_frame(frame, index)`` is called for every kept frame as it is written (the realtime
+    runner feeds the map stage from it); with it the stage always runs (no up-to-date skip).
+    """
     from daaam_cli.sources.base import open_source
 
     src = Path(src)
@@ -65,6 +71,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False) -> StageOutc
                 if (seen - 1) % max(1, cfg.ingest.stride):
                     continue
                 writer.add(frame)
+                if on_frame is not None:
+                    on_frame(frame, kept)
                 kept += 1
                 size = (frame.intrinsics.width, frame.intrinsics.height)
                 first_ns = frame.stamp_ns if first_ns is None else first_ns
@@ -102,7 +110,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False) -> StageOutc
         return summary
 
     cfg_dict = to_dict(cfg)
-    outcome = run.run_stage("ingest", fingerprint, [layout.FRAMES, layout.INGEST_SUMMARY], body, force=force,
+    outcome = run.run_stage("ingest", fingerprint, [layout.FRAMES, layout.INGEST_SUMMARY], body,
+                            force=force or on_frame is not None,
                             inputs={"source": source_fp})
     run.write_resolved_config(cfg_dict, config_hash(cfg))
     return outcome

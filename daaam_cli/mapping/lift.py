@@ -300,6 +300,16 @@ class FragmentAccumulator:
         keep &= np.abs(d - med) <= band
         return np.sort(flat[keep])
 
+    def current_points(self, track_id: int) -> np.ndarray:
+        """(N, 3) voxel-averaged world points of a live track so far (empty when unknown)."""
+        state = self._tracks.get(track_id)
+        if state is None:
+            return np.zeros((0, 3))
+        self._compact(state)
+        if state.store is None or state.store.keys.size == 0:
+            return np.zeros((0, 3))
+        return state.store.sums_xyz / state.store.counts.astype(np.float64)[:, None]
+
     def merge_tracks(self, src_track: int, dst_track: int) -> None:
         """Fold ``src_track``'s observations into ``dst_track`` (the tracker found one object
         under two ids); observation order stays by frame."""

@@ -127,6 +127,7 @@ class MapStep:
         self._views: list[_PlaceView] = []
         self._count = 0
         self.frames_without_depth = 0
+        self.merged: dict[int, int] = {}  # track id → the track it was folded into
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -173,9 +174,23 @@ class MapStep:
             if into is None:
                 continue
             self.lifter.merge_tracks(info.track_id, into)
+            self.merged[info.track_id] = into
             for row in self.rows:
                 if row.track_id == info.track_id:
                     row.track_id = into
+
+    def resolve_track(self, track_id: int) -> int:
+        """The track a (possibly merged) track id ended up in."""
+        seen = set()
+        while track_id in self.merged and track_id not in seen:
+            seen.add(track_id)
+            track_id = self.merged[track_id]
+        return track_id
+
+    @property
+    def floor_height_m(self) -> float | None:
+        """The segmenter's running floor estimate along its up direction, when it keeps one."""
+        return getattr(self.segmenter, "floor_height_m", None)
 
     @staticmethod
     def _view(frame: RGBDFrame, scale: int = 16) -> _PlaceView:

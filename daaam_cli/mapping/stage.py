@@ -123,6 +123,10 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
     return summary
 
 
+def map_fingerprint(cfg: Any, ingest_fingerprint: str | None, debug_images: int) -> str:
+    return fingerprint_of("map", config_hash(cfg.map), ingest_fingerprint, debug_images)
+
+
 def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None) -> StageOutcome:
     from daaam_cli.mapping.pipeline import MapStep
 
@@ -132,7 +136,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
     info = frames_artifact.frames_info(frames_path)
     n_debug = cfg.map.debug_images if debug_images is None else debug_images
     section_hash = config_hash(cfg.map)
-    fingerprint = fingerprint_of("map", section_hash, ingest.get("fingerprint"), n_debug)
+    fingerprint = map_fingerprint(cfg, ingest.get("fingerprint"), n_debug)
 
     def body() -> dict[str, Any]:
         step = MapStep(cfg.map, info.up_world)

@@ -1,0 +1,303 @@
+"""The realtime runner: the batch stages' step functions chained through bounded queues.
+
+Three threads, as in the paper's system (§3A–C, §4.4):
+
+* **sensor** — the ingest stage itself (``run_ingest`` with a per-frame hook): every frame
+  is written to ``frames.parquet`` as in batch, decoded, and released at its recording time
+  (``speed`` × real time) into a bounded queue. When the mapper falls behind and the queue
+  is full the frame is dropped (``on_overrun="drop"``, what a live sensor does) or the
+  sensor waits (``"wait"``).
+* **map** — :class:`~daaam_cli.mapping.pipeline.MapStep` per frame; when a window of
+  ``describe.window_frames`` frames closes, its observations, frames and the current 3D
+  context of its tracks go to the describe queue.
+* **describe** — :class:`~daaam_cli.describe.pipeline.DescribeStep` per window (frame
+  selection + batched captioning), concurrently with mapping.
+
+At the end the same artifact writers as the batch stages write ``map/`` and ``describe/``
+(track ids of the live windows mapped to the final fragment ids), and the optimize,
+cluster and export stages run as in batch. The ledger records every stage, so any stage can
+be rerun in batch afterwards.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_DONE = object()
+
+
+@dataclass
+class RealtimeReport:
+    frames_in: int = 0
+    frames_mapped: int = 0
+    frames_dropped: int = 0
+    sensor_rate_hz: float = 0.0  # the recording's own frame rate
+    replay_rate_hz: float = 0.0  # frames per second of wall time actually delivered (≈ sensor rate × speed)
+    map_rate_hz: float = 0.0
+    wall_s: float = 0.0
+    recording_s: float = 0.0
+    windows: int = 0
+    window_latency_s: list[float] = field(default_factory=list)  # window closed → its fragments queued/described
+    map_ms: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        lat = np.asarray(self.window_latency_s) if self.window_latency_s else np.zeros(1)
+        mp = np.asarray(self.map_ms) if self.map_ms else np.zeros(1)
+        return {
+            "frames_in": self.frames_in, "frames_mapped": self.frames_mapped, "frames_dropped": self.frames_dropped,
+            "sensor_rate_hz": round(self.sensor_rate_hz, 2), "replay_rate_hz": round(self.replay_rate_hz, 2),
+            "map_rate_hz": round(self.map_rate_hz, 2),
+            "recording_s": round(self.recording_s, 2), "wall_s": round(self.wall_s, 2),
+            "realtime_factor": round(self.recording_s / self.wall_s, 3) if self.wall_s else None,
+            "windows": self.windows,
+            "window_latency_s_median": round(float(np.median(lat)), 3),
+            "window_latency_s_max": round(float(lat.max()), 3),
+            "map_ms_per_frame_median": round(float(np.median(mp)), 2),
+            "map_ms_per_frame_p95": round(float(np.percentile(mp, 95)), 2),
+        }
+
+
+@dataclass
+class _Window:
+    index: int
+    problem: Any
+    frames: dict[int, Any]
+    rows: list[Any]
+    geometry: dict[int, Any]
+    start_ns: int
+    end_ns: int
+    closed_at: float
+
+
+def _window_problem(step: Any, w: int, start: int, stop: int, cfg: Any, size_wh: tuple[int, int]) -> tuple[Any, list]:
+    """The window's frame-selection problem over live tracks (track id stands in for the fragment id)."""
+    from daaam_cli.describe.windows import build_window
+
+    rows = [r for r in step.rows if start <= r.frame_index < stop]
+    counts: dict[int, int] = {}
+    for r in step.rows:
+        counts[r.track_id] = counts.get(r.track_id, 0) + 1
+    min_obs = cfg.map.tracker.min_obs_per_track
+    frame_index = np.asarray([r.frame_index for r in rows], dtype=np.int64)
+    track = np.asarray([r.track_id if counts[r.track_id] >= min_obs else -1 for r in rows], dtype=np.int64)
+    boxes = np.asarray([r.box_xyxy for r in rows], dtype=np.float64).reshape(-1, 4)
+    area = np.asarray([r.area_px for r in rows], dtype=np.float64)
+    problem = build_window(w, start, stop, frame_index, track, boxes, area, size_wh, cfg.describe.alpha,
+                           cfg.describe.min_area_px, cfg.describe.min_obs_in_window)
+    return problem, rows
+
+
+def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray) -> dict[int, Any]:
+    from daaam_cli.describe.context import align_to_up, fragment_geometry
+
+    R = align_to_up(up)
+    pts = {int(t): step.lifter.current_points(int(t)) for t in track_ids}
+    floor_h = step.floor_height_m
+    if floor_h is None:
+        lows = [float((p @ up).min()) for p in pts.values() if len(p)]
+        floor_h = min(lows) if lows else 0.0
+    return {t: fragment_geometry(p, p.mean(axis=0) if len(p) else np.zeros(3), R, float(floor_h))
+            for t, p in pts.items()}
+
+
+def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun: str = "drop",
+                 queue_frames: int = 8, force: bool = False) -> dict[str, Any]:
+    """Run everything with mapping and description concurrent with a sensor-rate replay."""
+    from daaam_cli.artifacts import frames as frames_artifact
+    from daaam_cli.artifacts import layout
+    from daaam_cli.artifacts import map_tables as mt
+    from daaam_cli.artifacts.run_dir import RunDir
+    from daaam_cli.configuration import config_hash
+    from daaam_cli.describe import stage as ds
+    from daaam_cli.describe.pipeline import DescribeStep
+    from daaam_cli.errors import ConfigError, InputError
+    from daaam_cli.ingest.stage import run_ingest
+    from daaam_cli.mapping import stage as ms
+    from daaam_cli.mapping.pipeline import MapStep
+
+    if speed <= 0:
+        raise ConfigError(f"--speed must be > 0, found {speed}")
+    if on_overrun not in ("drop", "wait"):
+        raise ConfigError(f"--on-overrun must be 'drop' or 'wait', found {on_overrun!r}")
+    report = RealtimeReport()
+    frames_q: queue.Queue[Any] = queue.Queue(maxsize=max(1, queue_frames))
+    windows_q: queue.Queue[Any] = queue.Queue(maxsize=2)
+    errors: list[BaseException] = []
+    state: dict[str, Any] = {}
+    W = max(1, cfg.describe.window_frames)
+    t_start = time.perf_counter()
+    clock: dict[str, float] = {}
+
+    def on_frame(encoded: Any, index: int) -> None:  # sensor thread (inside the ingest stage)
+        if errors:
+            raise InputError("realtime run stopped: a worker failed")
+        if "t0" not in clock:
+            clock["t0"], clock["stamp0"] = time.perf_counter(), encoded.stamp_ns
+        due = clock["t0"] + (encoded.stamp_ns - clock["stamp0"]) / 1e9 / speed
+        delay = due - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        report.frames_in += 1
+        report.recording_s = (encoded.stamp_ns - clock["stamp0"]) / 1e9
+        clock["last"] = time.perf_counter()
+        frame = frames_artifact.decode_encoded(encoded, index)
+        if on_overrun == "wait":
+            frames_q.put(frame)
+        else:
+            try:
+                frames_q.put_nowait(frame)
+            except queue.Full:
+                report.frames_dropped += 1
+
+    def mapper() -> None:
+        try:
+            step: MapStep | None = None
+            held: dict[int, Any] = {}
+            current = 0
+            size_wh = (0, 0)
+            while True:
+                frame = frames_q.get()
+                if frame is _DONE:
+                    break
+                if step is None:
+                    up = state.get("up_world")
+                    step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64))
+                    state["step"] = step
+                    size_wh = (frame.intrinsics.width, frame.intrinsics.height)
+                w = frame.index // W
+                if w != current:
+                    emit(step, current, held, size_wh)
+                    held, current = {}, w
+                t = time.perf_counter()
+                step.step(frame)
+                report.map_ms.append((time.perf_counter() - t) * 1e3)
+                report.frames_mapped += 1
+                held[frame.index] = frame
+            if step is not None and held:
+                emit(step, current, held, size_wh)
+        except BaseException as exc:  # surfaced by the main thread
+            errors.append(exc)
+        finally:
+            windows_q.put(_DONE)
+
+    def emit(step: Any, w: int, held: dict[int, Any], size_wh: tuple[int, int]) -> None:
+        problem, rows = _window_problem(step, w, w * W, (w + 1) * W, cfg, size_wh)
+        if problem.visible.size == 0:
+            return
+        up = state.get("up_world")
+        if up is None:
+            up = getattr(step.segmenter, "up_world", None)
+        up = np.asarray([0.0, 0.0, 1.0] if up is None else up, dtype=np.float64)
+        geometry = _live_geometry(step, problem.fragment_ids, up)
+        stamps = [f.stamp_ns for f in held.values()]
+        frames = {i: held[i] for i in problem.frame_indices.tolist() if i in held}
+        windows_q.put(_Window(w, problem, frames, rows, geometry, min(stamps), max(stamps), time.perf_counter()))
+
+    def describer() -> None:
+        try:
+            dstep: DescribeStep | None = None
+            while True:
+                item = windows_q.get()
+                if item is _DONE:
+                    break
+                rows = item.rows
+                size = next(iter(item.frames.values())).depth_m.shape if item.frames else (0, 0)
+
+                def get_mask(row: int, rows: list = rows, size: tuple = size) -> np.ndarray:
+                    r = rows[row]
+                    return mt.decode_mask(r.mask_box, r.mask_png, size[0], size[1])
+
+                if dstep is None:
+                    dstep = DescribeStep(cfg.describe, item.frames.__getitem__, get_mask, item.geometry)
+                    state["dstep"] = dstep
+                else:
+                    dstep.get_frame, dstep.get_mask = item.frames.__getitem__, get_mask
+                    dstep.set_geometry(item.geometry)
+                dstep.window(item.problem, item.start_ns, item.end_ns)
+                report.windows += 1
+                report.window_latency_s.append(time.perf_counter() - item.closed_at)
+            if dstep is not None:
+                dstep.finish()
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=mapper, name="daaam-map", daemon=True),
+               threading.Thread(target=describer, name="daaam-describe", daemon=True)]
+    run = RunDir(out)
+    # up_world is known from the source only once ingest opened it; take it from the first frame's source info
+    from daaam_cli.sources.base import open_source
+
+    state["up_world"] = open_source(Path(src), cfg.ingest).info.up_world
+    for t in threads:
+        t.start()
+    try:
+        ingest = run_ingest(Path(src), Path(out), cfg, force=True, on_frame=on_frame)
+    finally:
+        frames_q.put(_DONE)
+        for t in threads:
+            t.join()
+    if errors:
+        raise errors[0]
+    step = state.get("step")
+    if step is None:
+        raise InputError(f"'{src}': no frame reached the mapper")
+    report.wall_s = time.perf_counter() - t_start
+    report.sensor_rate_hz = (report.frames_in - 1) / report.recording_s if report.recording_s else 0.0
+    replay_s = clock.get("last", 0.0) - clock.get("t0", 0.0)
+    report.replay_rate_hz = (report.frames_in - 1) / replay_s if replay_s > 0 else 0.0
+    report.map_rate_hz = report.frames_mapped / report.wall_s if report.wall_s else 0.0
+
+    # -- end of the stream: the batch stages' writers and the end-of-run stages ------------------
+    ingest_fp = run.stage_record("ingest")["fingerprint"]
+    map_fp = ms.map_fingerprint(cfg, ingest_fp, 0)
+    result = step.finish()
+    frames_info = frames_artifact.frames_info(run / layout.FRAMES)
+    map_summary = run.run_stage("map", map_fp, ms.OUTPUTS, lambda: {
+        **ms.write_map_artifacts(run, result, config_hash(cfg.map), frames_info.up_world),
+        "realtime": True}, force=True)
+    dstep = state.get("dstep")
+    descriptions = []
+    if dstep is not None:
+        for d in dstep.descriptions:
+            fid = result.track_to_fragment.get(step.resolve_track(d.fragment_id))
+            if fid is not None:
+                d.fragment_id = fid
+                descriptions.append(d)
+        for s in dstep.selections:
+            s.fragment_id = result.track_to_fragment.get(step.resolve_track(s.fragment_id), -1)
+        dstep.selections = [s for s in dstep.selections if s.fragment_id >= 0]
+    else:
+        dstep = DescribeStep(cfg.describe, lambda i: None, lambda r: None, {})  # type: ignore[arg-type,return-value]
+
+    def describe_body() -> dict[str, Any]:
+        obs = ds.load_map(run)["obs"]
+        obs_frame = np.asarray(obs.column("frame_index").to_pylist())
+        obs_frag = np.asarray(obs.column("fragment_id").to_pylist())
+        first = frames_artifact.FrameReader(run / layout.FRAMES).get(0)
+
+        def mask_of(d: Any) -> np.ndarray:
+            row = int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0])
+            return mt.decode_mask(obs.column("mask_box")[row].as_py(), obs.column("mask_png")[row].as_py(),
+                                  first.intrinsics.height, first.intrinsics.width)
+
+        return {**ds.describe_and_write(run, cfg, config_hash(cfg.describe), dstep, descriptions, mask_of,
+                                        t_start), "realtime": True}
+
+    run.run_stage("describe", ds.describe_fingerprint(cfg, map_fp), ds.OUTPUTS, describe_body, force=True)
+    from daaam_cli.batch import stage_runner
+
+    outcomes = {"ingest": ingest, "map": map_summary}
+    for name in ("optimize", "cluster", "export"):
+        outcomes[name] = stage_runner(name)(Path(out), cfg, force=True)
+    summary = {"realtime": report.to_dict(), "stages": {k: v.result for k, v in outcomes.items()}}
+    from daaam_cli.artifacts.atomic import write_json_atomic
+
+    write_json_atomic(run / "realtime.json", summary)
+    return summary

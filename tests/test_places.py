@@ -178,6 +178,30 @@ def test_no_floor_gives_an_empty_result_with_a_reason():
         extract_places(wall, normals)
 
 
+def test_floor_cut_out_as_a_fragment_still_counts_as_floor():
+    """A floor patch the segmenter lifted into a fragment is missing from the background volume;
+    its points at floor height are floor, but a cell that also holds a fragment point above the
+    step (a chair leg on a rug) stays an obstacle."""
+    rng = np.random.default_rng(1)
+    floor = np.c_[rng.uniform(0, 4, 40000), rng.uniform(0, 4, 40000), np.zeros(40000)]
+    hole = (floor[:, 0] > 1.0) & (floor[:, 0] < 3.0) & (floor[:, 1] > 1.0) & (floor[:, 1] < 3.0)
+    rug = floor[hole] + [0.0, 0.0, 0.01]
+    leg = np.c_[np.full(50, 2.0), np.full(50, 2.0), np.linspace(0.0, 0.5, 50)]
+    bg, normals = floor[~hole], np.tile([0.0, 0.0, 1.0], ((~hole).sum(), 1))
+    up = np.array([0.0, 0.0, 1.0])
+    cfg = PlacesConfig(robot_radius_m=0.1, trajectory_as_floor=False)
+    with_rug = extract_places(bg, normals, up_world=up, obstacle_points_xyz=np.r_[rug, leg], config=cfg)
+    without = extract_places(bg, normals, up_world=up, obstacle_points_xyz=np.r_[rug, leg],
+                             config=PlacesConfig(robot_radius_m=0.1, trajectory_as_floor=False,
+                                                 fragment_floor=False))
+    g = with_rug.grid
+    centre = g.cell_of(np.array([[1.5, 1.5]]))[0]
+    leg_cell = g.cell_of(np.array([[2.0, 2.0]]))[0]
+    assert g.traversable[tuple(centre)] and not without.grid.traversable[tuple(centre)]
+    assert not g.traversable[tuple(leg_cell)] and g.obstacle_count[tuple(leg_cell)] > 0
+    assert sum(p.area_m2 for p in with_rug.places) > sum(p.area_m2 for p in without.places) + 2.0
+
+
 # -- tessellation unit checks ------------------------------------------------------------------
 
 def _brute_largest(free: np.ndarray, min_cells: int) -> int:

@@ -15,7 +15,9 @@ Steps, all in the world frame with the up direction explicit (never assumed to b
    ``axis_b_world`` ⟂ up; aligned with the dominant wall direction when walls are seen).
    Floor cells hold up-facing surface within ``step_height_m`` of the floor; obstacle cells
    hold any surface (background or static fragment points) between step and robot height;
-   everything else is unknown. Floor holes of one cell are closed. Cells the camera passed
+   static fragment points within step height of the floor are floor too (the segmenter cuts
+   fragments, floor patches included, out of the background volume: on 7-Scenes they add
+   244 floor cells, mostly under the table); everything else is unknown. Floor holes of one cell are closed. Cells the camera passed
    over whose floor was never seen (and that hold no obstacle) count as floor: the agent
    carrying the camera stood there, and a forward-looking camera rarely sees the floor right
    below it. Traversable = floor with no obstacle cell within the robot radius (unknown cells
@@ -84,6 +86,11 @@ class PlacesConfig:
         "exceeds the step height. 0 disables the refit."))
     obstacle_min_points: int = field(default=1, metadata=doc(
         "Surface points between step and robot height needed to make a cell an obstacle."))
+    fragment_floor: bool = field(default=True, metadata=doc(
+        "Static fragment points within step_height_m of the floor count as floor surface: the "
+        "segmenter cuts fragments (floor patches, rugs, the feet of furniture) out of the "
+        "background volume, so the floor under them is only in the fragments. A cell that also "
+        "holds an obstacle point stays an obstacle."))
     close_floor_holes: bool = field(default=True, metadata=doc(
         "Close one-cell holes in the observed floor (sensor dropouts)."))
     trajectory_as_floor: bool = field(default=True, metadata=doc(
@@ -405,8 +412,13 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
     relevant = (h >= -cfg.step_height_m) & (h <= cfg.robot_height_m)
     extra_ab = np.zeros((0, 2))
     extra_h = np.zeros(0)
+    extra_floor_ab = np.zeros((0, 2))
+    extra_floor_h = np.zeros(0)
     if obstacle_points_xyz is not None and len(obstacle_points_xyz):
         extra_ab, extra_h = ab_h(np.asarray(obstacle_points_xyz, dtype=np.float64).reshape(-1, 3))
+        if cfg.fragment_floor:
+            on_floor = np.abs(extra_h) <= cfg.step_height_m
+            extra_floor_ab, extra_floor_h = extra_ab[on_floor], extra_h[on_floor]
         keep = (extra_h > cfg.step_height_m) & (extra_h <= cfg.robot_height_m)
         extra_ab, extra_h = extra_ab[keep], extra_h[keep]
     cam_ab = np.zeros((0, 2))
@@ -434,8 +446,8 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
                  else normals @ up >= math.cos(math.radians(cfg.floor_normal_max_angle_deg)))
     is_floor = (np.abs(h) <= cfg.step_height_m) & up_facing
     is_obst = (h > cfg.step_height_m) & (h <= cfg.robot_height_m)
-    flat_f, ok_f = cells(ab[is_floor])
-    hf = h[is_floor][ok_f]
+    flat_f, ok_f = cells(np.concatenate([ab[is_floor], extra_floor_ab]))
+    hf = np.concatenate([h[is_floor], extra_floor_h])[ok_f]
     flat_f = flat_f[ok_f]
     floor_count = np.bincount(flat_f, minlength=ncell)
     floor_sum = np.bincount(flat_f, weights=hf, minlength=ncell)

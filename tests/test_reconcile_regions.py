@@ -82,3 +82,66 @@ def test_region_visits_and_fps_and_summary():
     order = farthest_point_sampling(feats, k=3)
     assert order[0] == 3 and len(set(order)) == 3
     assert "red mug" in deterministic_summary(["a red mug", "a red mug on the table"])
+
+
+def _box_points(lo, hi, step=0.02):
+    """Points on the surface of an axis-aligned box (a 2 cm voxel set, like the map's)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    axes = [np.arange(lo[k], hi[k] + 1e-9, step) for k in range(3)]
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    on = (np.isclose(g, lo) | np.isclose(g, hi)).any(axis=1)
+    return g[on]
+
+
+def _pfrag(fid, points, frames, feat, rgb, t0=0.0):
+    pts = np.asarray(points, float)
+    f = _frag(fid, (pts.min(0) + pts.max(0)) / 2, pts.max(0) - pts.min(0), frames, feat, t0)
+    f.points_xyz = pts
+    f.points_rgb = np.tile(np.asarray(rgb, np.uint8), (len(pts), 1))
+    return f
+
+
+def test_part_of_merges_covisible_leg_and_duplicate_track():
+    # A whole table (top and legs) seen in frames 0-9; a leg fragment and a second track of the
+    # top seen in the same frames, same colour (darker shading): parts of the one table.
+    table = np.vstack([_box_points([0, 0, 0.72], [1.0, 0.6, 0.75]),
+                       *(_box_points([x, y, 0], [x + 0.06, y + 0.06, 0.72])
+                         for x in (0, 0.94) for y in (0, 0.54))])
+    leg = _box_points([0, 0, 0], [0.06, 0.06, 0.72])
+    top = _box_points([0.1, 0.1, 0.72], [0.9, 0.5, 0.75])
+    out = reconcile([_pfrag(0, table, range(10), [1, 0, 0], [200, 170, 25]),
+                     _pfrag(1, leg, range(3, 8), [0.95, 0.1, 0], [150, 128, 19]),
+                     _pfrag(2, top, range(0, 10), [1, 0.05, 0], [205, 175, 26])])
+    assert len(out) == 1 and sorted(out[0].fragment_ids) == [0, 1, 2]
+
+
+def test_part_of_keeps_chairs_side_by_side_and_mug_on_table_apart():
+    # Two identical touching chairs seen together: only the shared edge is attached.
+    chair_a = _box_points([0, 0, 0], [0.5, 0.5, 0.9])
+    chair_b = _box_points([0.5, 0, 0], [1.0, 0.5, 0.9])
+    out = reconcile([_pfrag(0, chair_a, range(5), [1, 0, 0], [200, 30, 30]),
+                     _pfrag(1, chair_b, range(5), [1, 0, 0], [200, 30, 30])])
+    assert len(out) == 2
+    # A mug (same colour and feature, to test the geometry alone) standing on a table top:
+    # only its base is near the top, and it sticks out of the top's box.
+    table = _box_points([0, 0, 0.72], [1.0, 0.6, 0.75])
+    mug = _box_points([0.4, 0.2, 0.75], [0.48, 0.28, 0.85])
+    out = reconcile([_pfrag(0, table, range(5), [1, 0, 0], [200, 170, 25]),
+                     _pfrag(1, mug, range(5), [1, 0, 0], [200, 170, 25])])
+    assert len(out) == 2
+    # A differently coloured fragment lying on the table's surface (a book) stays apart too.
+    book = _box_points([0.3, 0.1, 0.75], [0.5, 0.35, 0.77])
+    out = reconcile([_pfrag(0, table, range(5), [1, 0, 0], [200, 170, 25]),
+                     _pfrag(1, book, range(5), [0.9, 0.3, 0], [30, 60, 200])])
+    assert len(out) == 2
+
+
+def test_part_of_needs_points_and_skips_dynamic():
+    table = _box_points([0, 0, 0.72], [1.0, 0.6, 0.75])
+    top = _box_points([0.1, 0.1, 0.72], [0.9, 0.5, 0.75])
+    a = _pfrag(0, table, range(5), [1, 0, 0], [200, 170, 25])
+    b = _pfrag(1, top, range(5), [1, 0, 0], [200, 170, 25])
+    b.dynamic = True
+    assert len(reconcile([a, b])) == 2
+    b.dynamic, b.points_xyz = False, None
+    assert len(reconcile([a, b])) == 2

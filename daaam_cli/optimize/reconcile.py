@@ -9,6 +9,18 @@ Two fragments are merged when
   ``min_box_iou``, and their sizes agree within ``max_size_ratio``,
 * their features agree: cosine ≥ ``min_cosine`` (DESIGN: 0.5–0.6).
 
+Before that, *part-of* merges join fragments even when they were seen together: a static
+fragment whose points lie almost all (``part_min_attached_fraction``) within
+``part_attach_distance_m`` of the points of a larger fragment (more points), whose box lies
+inside the larger one's box (``part_min_box_inside``, with ``part_box_margin_m``), whose mean
+colour agrees in chromaticity (``part_max_chroma_diff``) and whose feature agrees (cosine ≥
+``part_min_cosine``) is a piece or a duplicate track of that fragment's surface — a table leg
+inside a whole-table fragment, a chair slat, the same shelf tracked twice. Each fragment joins
+at most its best such parent, so a part-of group is a tree whose every member lies on its
+parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
+its base near the top) stay apart. Part-of groups then enter the merging below as one
+fragment each.
+
 Merging is agglomerative, best pair first, and the cannot-link constraint is checked on
 whole groups, so a chain of pairwise merges never joins two co-visible fragments. A
 merged object keeps every fragment's description with its time interval (the history),
@@ -19,6 +31,7 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +55,8 @@ class FragmentRecord:
     num_observations: int = 0
     dynamic: bool = False
     trajectory: list[tuple[float, float, float, float]] = field(default_factory=list)
+    points_xyz: np.ndarray | None = None  # (n, 3) world points (the map's 2 cm voxel set), optional
+    points_rgb: np.ndarray | None = None  # (n, 3) their colours, 0-255
 
 
 @dataclass
@@ -54,6 +69,17 @@ class ReconcileParams:
     min_merge_distance_m: float = field(default=0.25, metadata=doc("... or closer than this, metres ..."))
     min_box_iou: float = field(default=0.25, metadata=doc("... or their 3D boxes overlap at least this IoU."))
     max_size_ratio: float = field(default=2.5, metadata=doc("Sizes must agree within this ratio."))
+    part_attach_distance_m: float = field(default=0.04, metadata=doc(
+        "Part-of merge: a point is attached when a point of the larger fragment is this close, metres."))
+    part_min_attached_fraction: float = field(default=0.8, metadata=doc(
+        "Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-of)."))
+    part_min_box_inside: float = field(default=0.8, metadata=doc(
+        "Part-of merge: at least this share of the smaller box's volume inside the larger box."))
+    part_box_margin_m: float = field(default=0.03, metadata=doc(
+        "Part-of merge: the larger box is widened by this on every side for that test, metres."))
+    part_max_chroma_diff: float = field(default=0.03, metadata=doc(
+        "Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b))."))
+    part_min_cosine: float = field(default=0.8, metadata=doc("Part-of merge: minimum feature cosine."))
 
 
 @dataclass
@@ -112,6 +138,60 @@ def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams) -> flo
     return cos + iou - dist / reach * 0.1
 
 
+def _cosine(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
+
+
+def _chroma(rgb: np.ndarray | None) -> np.ndarray | None:
+    if rgb is None or len(rgb) == 0:
+        return None
+    c = np.asarray(rgb, dtype=np.float64)
+    return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
+
+
+def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams) -> dict[int, int]:
+    """Index of each fragment's part-of parent (see the module docstring); absent when none."""
+    from scipy.spatial import cKDTree
+
+    if p.part_min_attached_fraction <= 0:
+        return {}
+    usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
+              and len(f.points_xyz) and f.feature is not None]
+    if len(usable) < 2:
+        return {}
+    trees: dict[int, Any] = {}
+    chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
+    lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
+    hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
+    inter = np.clip(np.minimum(hi[:, None], hi[None] + p.part_box_margin_m)
+                    - np.maximum(lo[:, None], lo[None] - p.part_box_margin_m), 0, None).prod(axis=2)
+    inside = inter / np.clip(hi - lo, 1e-3, None).prod(axis=1)[:, None]  # [a, b]: a's box in b's
+    parents: dict[int, int] = {}
+    for ia, a in enumerate(usable):
+        fa = fragments[a]
+        best: tuple[float, int] | None = None
+        for ib in np.flatnonzero(inside[ia] >= p.part_min_box_inside):
+            b = usable[ib]
+            fb = fragments[b]
+            if b == a or (len(fb.points_xyz), b) <= (len(fa.points_xyz), a):  # parents are larger
+                continue
+            if _cosine(fa.feature, fb.feature) < p.part_min_cosine:
+                continue
+            ca, cb = chroma[a], chroma[b]
+            if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
+                continue
+            if b not in trees:
+                trees[b] = cKDTree(np.asarray(fb.points_xyz, dtype=np.float64))
+            d, _ = trees[b].query(np.asarray(fa.points_xyz, dtype=np.float64),
+                                  distance_upper_bound=p.part_attach_distance_m)
+            attached = float(np.isfinite(d).mean())
+            if attached >= p.part_min_attached_fraction and (best is None or attached > best[0]):
+                best = (attached, b)
+        if best is not None:
+            parents[a] = best[1]
+    return parents
+
+
 def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None) -> list[MergedObject]:
     """Group fragments into objects (see the module docstring)."""
     from scipy.spatial import cKDTree
@@ -124,11 +204,6 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     extents = np.stack([np.maximum(f.bbox_max_xyz - f.bbox_min_xyz, 1e-3).max() for f in fragments])
     radius = max(p.min_merge_distance_m, p.overlap_factor * float(extents.max())) + float(extents.max())
     tree = cKDTree(centroids)
-    heap: list[tuple[float, int, int]] = []
-    for i, j in sorted(tree.query_pairs(radius)):
-        score = _compatible(fragments[i], fragments[j], p)
-        if score is not None and not np.intersect1d(fragments[i].frames, fragments[j].frames).size:
-            heapq.heappush(heap, (-score, i, j))
     parent = list(range(n))
     members: dict[int, list[int]] = {i: [i] for i in range(n)}
     frames: dict[int, np.ndarray] = {i: np.asarray(f.frames) for i, f in enumerate(fragments)}
@@ -138,6 +213,21 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             parent[x] = parent[parent[x]]
             x = parent[x]
         return x
+
+    for a, b in sorted(part_of_parents(fragments, p).items()):  # part-of: co-visibility allowed
+        ra, rb = find(a), find(b)
+        if ra != rb:
+            parent[ra] = rb
+            members[rb].extend(members.pop(ra))
+            frames[rb] = np.union1d(frames[rb], frames.pop(ra))
+
+    heap: list[tuple[float, int, int]] = []
+    for i, j in sorted(tree.query_pairs(radius)):
+        if find(i) == find(j):
+            continue
+        score = _compatible(fragments[i], fragments[j], p)
+        if score is not None and not np.intersect1d(fragments[i].frames, fragments[j].frames).size:
+            heapq.heappush(heap, (-score, i, j))
 
     while heap:
         _, i, j = heapq.heappop(heap)

@@ -131,7 +131,9 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 timeline=intervals_from_stamps(t_obs, oc.timeline_gap_s),
                 first_seen_s=float(t_obs.min()) if t_obs.size else 0.0,
                 last_seen_s=float(t_obs.max()) if t_obs.size else 0.0,
-                num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows))
+                num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows,
+                points_xyz=ds.fragment_points(frags, k),
+                points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3)))
         merged = reconcile(records, oc.reconcile)
         gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
         t_rec = time.perf_counter()

@@ -1,7 +1,6 @@
 # daaam default configuration. Every key is documented in its dataclass
 # (daaam_cli/<stage>/config.py); `daaam config show` prints the resolved values.
 runtime:
-  num_threads: 1
   seed: 0
 ingest:
   format: auto

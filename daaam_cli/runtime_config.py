@@ -9,8 +9,9 @@ from daaam_cli.configuration import doc
 
 @dataclass
 class RuntimeConfig:
-    """Threads and caches."""
+    """Process-wide settings. Threads: the CLI runs OpenMP (open3d), OpenBLAS and MKL with one
+    thread unless OMP_NUM_THREADS / OPENBLAS_NUM_THREADS / MKL_NUM_THREADS are set (they must be
+    set before those libraries load); torch threads are `describe.describer.torch_threads` and
+    `describe.embedder.torch_threads`."""
 
-    num_threads: int = field(default=1, metadata=doc(
-        "Threads for torch, BLAS and HiGHS. 1 is fastest for per-frame work on small machines."))
     seed: int = field(default=0, metadata=doc("Seed for any randomised algorithm."))

@@ -20,7 +20,7 @@ from daaam_cli.errors import ArtifactError, ConfigError
 def test_default_config_loads_and_matches_dataclass_defaults():
     cfg = load_config()
     assert cfg.ingest.sync_tolerance_s == 0.02
-    assert cfg.runtime.num_threads == 1
+    assert cfg.runtime.seed == 0
 
 
 def test_unknown_key_suggests_nearest(tmp_path):

@@ -64,7 +64,7 @@ class BackgroundVolume:
     """World-frame TSDF of the background.
 
     ``integrate`` costs ≈ 5–10 ms per 640×480 frame at 5 cm on one CPU core. open3d runs it
-    with OpenMP threads: set ``OMP_NUM_THREADS`` (e.g. to ``runtime.num_threads``) before
+    with OpenMP threads: set ``OMP_NUM_THREADS`` (the CLI sets 1 unless it is set) before
     open3d is first imported; with 2 threads on 2 loaded cores it was 4× slower (57 vs 14 ms).
     """
 

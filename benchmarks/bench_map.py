@@ -43,7 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 SEVEN_SCENES = REPO.parent / "shared" / "data" / "7scenes_redkitchen_tsdf"
 TARGET_FPS = 10.0
-SUBSTAGES = ("segment", "track", "lift", "integrate", "places")
+SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "places")
 
 
 def cli(*args: object) -> None:

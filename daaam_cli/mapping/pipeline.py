@@ -16,13 +16,14 @@ import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
+from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places
 from daaam_cli.mapping.segment import make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
 
-SUBSTAGES = ("segment", "track", "lift", "integrate", "places")
+SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "places")
 
 
 @dataclass
@@ -122,6 +123,7 @@ class MapStep:
             self.tracker = Tracker(self.cfg.tracker)
         self.lifter = FragmentAccumulator(self.cfg.lift)
         self.background = BackgroundVolume(self.cfg.background)
+        self.free_space = FreeSpaceGrid(self.cfg.free_space) if self.cfg.places.free_space else None
         self.rows: list[ObservationRow] = []
         self.poses: list[tuple[int, int, np.ndarray]] = []
         self._views: list[_PlaceView] = []
@@ -159,9 +161,14 @@ class MapStep:
             exclude |= seg.mask
         self.rows.extend(rows)
         t = self._tick("lift", t)
-        if valid and self._count % max(1, self.cfg.integrate_stride) == 0:
+        integrate = valid and self._count % max(1, self.cfg.integrate_stride) == 0
+        if integrate:
             self.background.integrate(frame, exclude)
-        self._tick("integrate", t)
+        t = self._tick("integrate", t)
+        if self.free_space is not None:
+            if integrate:
+                self.free_space.integrate(frame)
+            self._tick("freespace", t)
         self.poses.append((frame.index, frame.stamp_ns, np.asarray(frame.T_world_cam)))
         self._views.append(self._view(frame))
         self._count += 1
@@ -211,7 +218,7 @@ class MapStep:
         obstacles = np.concatenate(static_pts) if static_pts else None
         T = np.stack([p[2] for p in self.poses]) if self.poses else np.zeros((0, 4, 4))
         places = extract_places(surface.points_xyz, surface.normals_xyz, T, self.up_world, obstacles,
-                                self.cfg.places)
+                                self.cfg.places, free_space=self.free_space)
         fragments, dropped = drop_floor_fragments(fragments, places, self.cfg.floor_fragment_max_height_m)
         track_to_fragment = {f.track_id: f.fragment_id for f in fragments}
         seen = self._place_visibility(places)

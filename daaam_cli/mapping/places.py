@@ -22,6 +22,14 @@ Steps, all in the world frame with the up direction explicit (never assumed to b
    carrying the camera stood there, and a forward-looking camera rarely sees the floor right
    below it. Traversable = floor with no obstacle cell within the robot radius (unknown cells
    do not block; they are reported as "unknown" side labels instead).
+   **Free space.** With a free-space accumulator (:class:`~daaam_cli.mapping.freespace.FreeSpaceGrid`,
+   filled per frame from the depth rays) a cell whose floor was never integrated also counts
+   as floor when its column was seen through: every height from ``free_min_height_m`` to
+   ``robot_height_m`` above the floor lies in a voxel seen free in ≥ ``free_min_hits`` frames,
+   the cell holds no obstacle, and it is within ``free_max_gap_m`` of observed (or trajectory)
+   floor, so free space over a void or a stairwell is not taken for floor. On 7-Scenes this
+   fills the strip between the table and the counters, whose floor surface the forward-looking
+   camera never integrated though its rays crossed the space above it.
 3. **Tessellation.** Greedy: take the largest all-traversable axis-aligned rectangle (both
    sides ≥ ``min_side_m``), split it into near-equal tiles no longer than ``max_side_m``,
    remove, repeat; then grow each rectangle into leftover traversable strips while it stays
@@ -100,6 +108,18 @@ class PlacesConfig:
         "Radius around the camera path marked as floor by trajectory_as_floor, metres."))
     trajectory_max_height_m: float = field(default=2.5, metadata=doc(
         "Only camera positions at most this high above the floor mark floor, metres."))
+    free_space: bool = field(default=True, metadata=doc(
+        "Cells whose floor was never seen count as floor when their column above the floor was "
+        "seen free by the depth rays (map.free_space accumulator), they hold no obstacle and they "
+        "lie within free_max_gap_m of observed floor or the camera path."))
+    free_min_height_m: float = field(default=0.2, metadata=doc(
+        "Free-space floor: the column must be seen free from this height above the floor up to "
+        "robot_height_m (lower voxels mix with the floor surface and its noise), metres."))
+    free_min_hits: int = field(default=3, metadata=doc(
+        "Free-space floor: frames in which each voxel of the column must have been seen free."))
+    free_max_gap_m: float = field(default=0.5, metadata=doc(
+        "Free-space floor: only cells within this distance of observed floor (or trajectory "
+        "floor) count, so free space over a void is not floor, metres."))
     align_to_walls: bool = field(default=True, metadata=doc(
         "Align the grid axes with the dominant wall direction (vertical surface normals), so "
         "rectangles follow the room; otherwise with the world axes projected on the floor."))
@@ -147,9 +167,10 @@ class TraversabilityGrid:
     obstacle_count: np.ndarray  # (Na, Nb) int32
     floor_offset_m: np.ndarray  # (Na, Nb) float32, mean floor height above floor_height_m (NaN: none)
     floor_from_trajectory: np.ndarray  # (Na, Nb) bool
-    floor: np.ndarray  # (Na, Nb) bool, floor used (observed, closed, trajectory)
+    floor: np.ndarray  # (Na, Nb) bool, floor used (observed, closed, trajectory, free space)
     traversable: np.ndarray  # (Na, Nb) bool
     label: np.ndarray  # (Na, Nb) int8: UNKNOWN / TRAVERSABLE / NON_TRAVERSABLE
+    floor_from_free_space: np.ndarray | None = None  # (Na, Nb) bool, floor from seen-free columns
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -392,10 +413,11 @@ def _rasterise_path(ab: np.ndarray, origin: np.ndarray, cell: float, shape: tupl
 def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | None, up_world: np.ndarray,
                               floor_height_m: float, camera_positions_xyz: np.ndarray | None = None,
                               obstacle_points_xyz: np.ndarray | None = None,
-                              config: PlacesConfig | None = None) -> TraversabilityGrid:
+                              config: PlacesConfig | None = None, free_space: Any = None) -> TraversabilityGrid:
     """The 2D traversability field from background surface points (+ static fragment points as
-    extra obstacles). See the module docstring for the rules."""
-    from scipy.ndimage import binary_closing, binary_dilation
+    extra obstacles; + ``free_space``, a :class:`~daaam_cli.mapping.freespace.FreeSpaceGrid` or
+    anything with ``count_at(points_xyz)`` and ``voxel_size_m``). See the module docstring."""
+    from scipy.ndimage import binary_closing, binary_dilation, distance_transform_edt
 
     cfg = config or PlacesConfig()
     up = _unit(up_world)
@@ -463,10 +485,19 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
     if cfg.close_floor_holes:
         floor = binary_closing(floor, structure=np.ones((3, 3), bool), border_value=0) | floor
     from_traj = np.zeros(shape, dtype=bool)
+    path = np.zeros(shape, dtype=bool)
     if cam_ab.shape[0]:
         path = _rasterise_path(cam_ab, lo, cell, shape, cfg.trajectory_radius_m)
         from_traj = path & ~floor & ~obstacle
         floor = floor | from_traj
+    from_free = np.zeros(shape, dtype=bool)
+    seed = floor | path
+    if cfg.free_space and free_space is not None and seed.any():
+        cand = ~floor & ~obstacle & (obstacle_count == 0)
+        if cfg.free_max_gap_m >= 0:
+            cand &= distance_transform_edt(~seed) * cell <= cfg.free_max_gap_m + 1e-9
+        from_free = _free_columns(free_space, cand, lo, cell, axis_a, axis_b, up, floor_height_m, cfg)
+        floor = floor | from_free
     floor &= ~obstacle
     blocked = binary_dilation(obstacle, structure=_disk(cfg.robot_radius_m / cell)) if obstacle.any() else obstacle
     traversable = floor & ~blocked
@@ -477,7 +508,29 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
         origin_ab=lo, cell_size_m=cell, axis_a_world=axis_a, axis_b_world=axis_b, up_world=up,
         floor_height_m=float(floor_height_m), floor_count=floor_count, obstacle_count=obstacle_count,
         floor_offset_m=floor_offset.astype(np.float32), floor_from_trajectory=from_traj, floor=floor,
-        traversable=traversable, label=label)
+        traversable=traversable, label=label, floor_from_free_space=from_free)
+
+
+def _free_columns(free_space: Any, candidates: np.ndarray, origin: np.ndarray, cell: float,
+                  axis_a: np.ndarray, axis_b: np.ndarray, up: np.ndarray, floor_height_m: float,
+                  cfg: PlacesConfig) -> np.ndarray:
+    """Candidate cells whose centre column is seen free (≥ free_min_hits frames) at every
+    free-space voxel step from free_min_height_m to below robot_height_m above the floor."""
+    out = candidates.copy()
+    step = float(getattr(free_space, "voxel_size_m", cell))
+    heights = np.arange(cfg.free_min_height_m, cfg.robot_height_m - 1e-9, step)
+    if heights.size == 0:
+        return np.zeros_like(candidates)
+    for h in heights:
+        ii, jj = np.nonzero(out)
+        if ii.size == 0:
+            break
+        a = origin[0] + (ii + 0.5) * cell
+        b = origin[1] + (jj + 0.5) * cell
+        pts = a[:, None] * axis_a + b[:, None] * axis_b + (floor_height_m + h) * up
+        seen = np.asarray(free_space.count_at(pts)) >= cfg.free_min_hits
+        out[ii[~seen], jj[~seen]] = False
+    return out
 
 
 # -- 3. tessellation ----------------------------------------------------------------------------
@@ -615,7 +668,7 @@ def touching_edges(rects: list[tuple[int, int, int, int]], min_overlap_cells: in
 def extract_places(surface_points_xyz: np.ndarray, surface_normals_xyz: np.ndarray | None = None,
                    T_world_cams: np.ndarray | None = None, up_world: np.ndarray | None = None,
                    obstacle_points_xyz: np.ndarray | None = None,
-                   config: PlacesConfig | None = None) -> PlacesResult:
+                   config: PlacesConfig | None = None, free_space: Any = None) -> PlacesResult:
     """Places and their graph from the background surface.
 
     ``surface_points_xyz`` / ``surface_normals_xyz``: (N, 3) world background surface (e.g.
@@ -623,7 +676,8 @@ def extract_places(surface_points_xyz: np.ndarray, surface_normals_xyz: np.ndarr
     window (up estimate, floor search below the cameras, trajectory floor). ``up_world``: the
     source's up direction (−gravity) when known. ``obstacle_points_xyz``: static fragment
     points; fragments are cut out of the background volume, so they must be passed here to
-    block the robot.
+    block the robot. ``free_space``: the free-space accumulator
+    (:class:`~daaam_cli.mapping.freespace.FreeSpaceGrid`) for ``config.free_space``.
     """
     cfg = config or PlacesConfig()
     t0 = time.perf_counter()
@@ -654,7 +708,7 @@ def extract_places(surface_points_xyz: np.ndarray, surface_normals_xyz: np.ndarr
         return PlacesResult(up, source, float("nan"), False, [], [], None, up_prior_world=up_prior,
                             note=f"no horizontal plane of ≥ {cfg.floor_min_points} up-facing surface points "
                                  "below the cameras: the floor was not seen", timings_ms=timings)
-    grid = build_traversability_grid(pts, normals, up, floor_h, cam_pos, obstacle_points_xyz, cfg)
+    grid = build_traversability_grid(pts, normals, up, floor_h, cam_pos, obstacle_points_xyz, cfg, free_space)
     t_grid = time.perf_counter()
     cell = cfg.cell_size_m
     min_cells = max(1, int(math.ceil(cfg.min_side_m / cell - 1e-9)))

@@ -109,6 +109,9 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "floor_fragments_dropped": result.floor_fragments_dropped,
         "places": len(pr.places),
         "place_edges": len(pr.edges),
+        "traversable_cells": int(pr.grid.traversable.sum()) if pr.grid is not None else 0,
+        "free_space_floor_cells": (int(pr.grid.floor_from_free_space.sum())
+                                   if pr.grid is not None and pr.grid.floor_from_free_space is not None else 0),
         "floor_found": bool(pr.floor_found),
         "floor_height_m": places_extra["floor_height_m"],
         "up_world": places_extra["up_world"],

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from daaam_cli.configuration import doc
 from daaam_cli.mapping.background import BackgroundConfig
 from daaam_cli.mapping.config import SegmenterConfig, TrackerConfig
+from daaam_cli.mapping.freespace import FreeSpaceConfig
 from daaam_cli.mapping.lift import LiftConfig
 from daaam_cli.mapping.places import PlacesConfig
 
@@ -19,6 +20,8 @@ class MapConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig, metadata=doc("BoT-SORT-style tracking."))
     lift: LiftConfig = field(default_factory=LiftConfig, metadata=doc("Lifting fragments to 3D."))
     background: BackgroundConfig = field(default_factory=BackgroundConfig, metadata=doc("Background TSDF."))
+    free_space: FreeSpaceConfig = field(default_factory=FreeSpaceConfig, metadata=doc(
+        "Coarse free-space voxels seen through by depth rays (used when places.free_space)."))
     places: PlacesConfig = field(default_factory=PlacesConfig, metadata=doc("Traversability places."))
     frame_stride: int = field(default=1, metadata=doc("Process every n-th ingested frame."))
     integrate_stride: int = field(default=1, metadata=doc(

@@ -95,7 +95,7 @@ def detect_format(path: Path) -> str:
     if found is None:
         raise InputError(
             f"input folder '{path}' is not a known layout: expected a ROS 2 bag (metadata.yaml), TUM RGB-D "
-            "(rgb.txt, depth.txt, groundtruth.txt), 7-Scenes/3DMatch (frame-XXXXXX.color.*/.depth.png/.pose.txt), "
+            "(rgb.txt, depth.txt, groundtruth.txt), 7-Scenes/3DMatch (frame-NNNNNN.color.*/.depth.png/.pose.txt), "
             "Replica/NICE-SLAM (results/ + traj.txt) or ICL-NUIM/Open3D (rgb/ or image/, depth/, trajectory .log)"
         )
     return found

@@ -12,8 +12,8 @@ Layouts (``path`` may be the folder named, or its parent when it holds exactly o
   (``stamp tx ty tz qx qy qz qw``, camera-to-world). Colour and depth are paired within
   ``sync_tolerance_s``; poses are interpolated (slerp) to the colour stamp within
   ``pose_tolerance_s``. Depth PNG16 in 1/5000 m.
-- ``7scenes``: ``frame-XXXXXX.color.{jpg,png}``, ``frame-XXXXXX.depth.png`` (mm),
-  ``frame-XXXXXX.pose.txt`` (4x4 camera-to-world), ``camera-intrinsics.txt`` (3x3 K) and
+- ``7scenes``: ``frame-NNNNNN.color.{jpg,png}``, ``frame-NNNNNN.depth.png`` (mm),
+  ``frame-NNNNNN.pose.txt`` (4x4 camera-to-world), ``camera-intrinsics.txt`` (3x3 K) and
   optionally ``gravity-direction.txt`` in the folder or its parent. No stamps: frame number /
   ``folder_rate_hz``.
 - ``replica``: ``results/frameNNNNNN.jpg``, ``results/depthNNNNNN.png``, ``traj.txt`` (line i:
@@ -528,12 +528,12 @@ def read_gravity(path: Path) -> list[float]:
 
 
 def open_7scenes(path: Path, cfg: Any) -> FolderSource:
-    """7-Scenes / 3DMatch folder of ``frame-XXXXXX.{color.jpg|png, depth.png, pose.txt}``."""
+    """7-Scenes / 3DMatch folder of ``frame-NNNNNN.{color.jpg|png, depth.png, pose.txt}``."""
     root = Path(path)
     folder = _single_subfolder(root, _is_7scenes, "7-Scenes/3DMatch")
     if folder is None:
-        raise InputError(f"'{root}' is not a 7-Scenes/3DMatch folder: expected frame-XXXXXX.color.jpg|png, "
-                         "frame-XXXXXX.depth.png and frame-XXXXXX.pose.txt files")
+        raise InputError(f"'{root}' is not a 7-Scenes/3DMatch folder: expected frame-NNNNNN.color.jpg|png, "
+                         "frame-NNNNNN.depth.png and frame-NNNNNN.pose.txt files")
     files: dict[int, dict[str, str]] = {}
     for e in _scandir(folder):
         m = _SEVEN_RE.match(e.name)

@@ -3,20 +3,38 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.run_dir import StageOutcome
 
 
-def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
+def _vec(v: object) -> str:
+    return "[" + ", ".join(f"{x:.3f}" for x in v) + "]"  # type: ignore[attr-defined]
+
+
+def _open_table(stage: str, outcome: StageOutcome, run: Path, target: Path) -> Any:
+    """Say when a stage was skipped; the result table titled with where it wrote."""
     from rich.table import Table
 
     from daaam_cli.cli.console import out as console
 
-    s = outcome.result
     if outcome.skipped:
-        console.print(f"ingest: up to date in {out} (use --force to rerun)")
-    table = Table(title=f"ingest → {out / layout.FRAMES}", show_header=False)
+        console.print(f"{stage}: up to date in {run} (use --force to rerun)")
+    return Table(title=f"{stage} → {target}", show_header=False)
+
+
+def _close_table(table: Any, outcome: StageOutcome) -> None:
+    from daaam_cli.cli.console import out as console
+
+    if not outcome.skipped:
+        table.add_row("time", f"{outcome.seconds:.1f} s")
+    console.print(table)
+
+
+def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
+    s = outcome.result
+    table = _open_table("ingest", outcome, out, out / layout.FRAMES)
     table.add_row("source", f"{s.get('source')} ({s.get('format')})")
     for role, stream in (s.get("streams") or {}).items():
         table.add_row(f"  {role}", str(stream))
@@ -29,51 +47,34 @@ def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
     table.add_row("dropped", f"{s.get('dropped_no_pair')} unpaired, {s.get('dropped_no_pose')} without pose, "
                   f"{s.get('dropped_other')} other (of {s.get('candidates')} candidates)")
     up = s.get("up_world")
-    table.add_row("world up", "[" + ", ".join(f"{v:.3f}" for v in up) + "]" if up else "unknown (estimated by map)")
+    table.add_row("world up", _vec(up) if up else "unknown (estimated by map)")
     if s.get("world_frame") or s.get("camera_frame"):
         table.add_row("frames (tf)", f"{s.get('world_frame')} → {s.get('camera_frame')}")
     for note in s.get("notes") or []:
         table.add_row("note", note)
-    if not outcome.skipped:
-        table.add_row("time", f"{outcome.seconds:.2f} s")
-    console.print(table)
+    _close_table(table, outcome)
 
 
 def print_map_summary(outcome: StageOutcome, run: Path) -> None:
-    from rich.table import Table
-
-    from daaam_cli.cli.console import out as console
-
     s = outcome.result
-    if outcome.skipped:
-        console.print(f"map: up to date in {run} (use --force to rerun)")
-    table = Table(title=f"map → {run / 'map'}", show_header=False)
+    table = _open_table("map", outcome, run, run / "map")
     table.add_row("frames", str(s.get("frames")))
     table.add_row("observations", f"{s.get('observations')} in {s.get('tracks')} tracks")
     table.add_row("fragments", f"{s.get('fragments')} ({s.get('dynamic_fragments')} dynamic)")
     table.add_row("background", f"{s.get('background_vertices')} vertices, {s.get('background_triangles')} triangles")
-    up = s.get("up_world") or []
-    table.add_row("up / floor", "[" + ", ".join(f"{v:.3f}" for v in up) + f"] ({s.get('up_source')}), floor at "
-                  f"{s.get('floor_height_m')} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")
+    table.add_row("up / floor", f"{_vec(s.get('up_world') or [])} ({s.get('up_source')}), floor at "
+                  f"{s.get('floor_height_m'):.3f} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")
     table.add_row("places", f"{s.get('places')} places, {s.get('place_edges')} edges")
     for name, t in (s.get("timings") or {}).items():
         table.add_row(f"  {name}", f"{t['median_ms']:.1f} ms/frame median, {t['total_s']:.1f} s total")
     if s.get("debug_images"):
         table.add_row("debug images", str(run / "map" / "debug"))
-    if not outcome.skipped:
-        table.add_row("time", f"{outcome.seconds:.1f} s")
-    console.print(table)
+    _close_table(table, outcome)
 
 
 def print_describe_summary(outcome: StageOutcome, run: Path) -> None:
-    from rich.table import Table
-
-    from daaam_cli.cli.console import out as console
-
     s = outcome.result
-    if outcome.skipped:
-        console.print(f"describe: up to date in {run} (use --force to rerun)")
-    table = Table(title=f"describe → {run / 'describe'}", show_header=False)
+    table = _open_table("describe", outcome, run, run / "describe")
     table.add_row("windows", str(s.get("windows")))
     table.add_row("frames selected", f"{s.get('selected_frames')} of {s.get('frames_with_observations')} "
                   "frames with fragments")
@@ -86,9 +87,7 @@ def print_describe_summary(outcome: StageOutcome, run: Path) -> None:
     fm = s.get("feature_models") or {}
     table.add_row("features", f"{fm.get('text_model')} ({fm.get('text_dim')}-d)"
                   + (f" + {fm.get('image_model')} ({fm.get('image_dim')}-d)" if fm.get("image_dim") else ""))
-    if not outcome.skipped:
-        table.add_row("time", f"{outcome.seconds:.1f} s")
-    console.print(table)
+    _close_table(table, outcome)
 
 
 def _flat(result: dict, prefix: str = "") -> list[tuple[str, str]]:
@@ -105,18 +104,10 @@ def _flat(result: dict, prefix: str = "") -> list[tuple[str, str]]:
 
 def print_stage_result(stage: str, outcome: StageOutcome, run: Path) -> None:
     """A generic two-column table of a stage's result."""
-    from rich.table import Table
-
-    from daaam_cli.cli.console import out as console
-
-    if outcome.skipped:
-        console.print(f"{stage}: up to date in {run} (use --force to rerun)")
-    table = Table(title=f"{stage} → {run / stage}", show_header=False)
+    table = _open_table(stage, outcome, run, run / stage)
     for key, value in _flat(outcome.result):
         table.add_row(key, value)
-    if not outcome.skipped:
-        table.add_row("time", f"{outcome.seconds:.1f} s")
-    console.print(table)
+    _close_table(table, outcome)
 
 
 class PipelineProgress:

@@ -21,8 +21,10 @@ from daaam_cli.mapping.lift import FragmentAccumulator
 from daaam_cli.mapping.places import (
     PlacesConfig,
     camera_up_world,
+    corridor_edges,
     extract_places,
     largest_rectangle,
+    resolve_platform,
     tessellate,
     touching_edges,
 )
@@ -246,6 +248,48 @@ def test_tessellation_caps_sides_and_connects_an_l_shaped_corridor():
     g.add_nodes_from(range(len(rects)))
     g.add_edges_from((a, b) for a, b, _ in touching_edges(rects, 2))
     assert nx.is_connected(g)
+
+
+def test_rooms_joined_by_a_passage_narrower_than_a_rectangle_get_a_corridor_edge():
+    free = np.zeros((30, 50), bool)
+    free[5:15, 2:12] = True  # room A: 1 m x 1 m
+    free[5:15, 38:48] = True  # room B
+    free[9:11, 12:38] = True  # 2 cells (0.2 m) wide, 2.6 m long: too thin for a 0.4 m rectangle
+    rects = tessellate(free, min_cells=4, max_cells=20)
+    assert len(rects) == 2 and touching_edges(rects, 2) == []
+    edges = corridor_edges(free, rects)
+    assert [(a, b) for a, b, _ in edges] == [(0, 1)]
+    # walking distance centre to centre: 36 cells along b plus the step across
+    assert 36 <= edges[0][2] <= 40
+    # cut the passage: no edge
+    cut = free.copy()
+    cut[9:11, 25] = False
+    assert corridor_edges(cut, rects) == []
+    # already connected pairs (touching rectangles) keep their side edge only
+    assert corridor_edges(free, rects, connected={(0, 1)}) == []
+
+
+def test_corridor_edges_join_a_chain_not_all_pairs():
+    free = np.zeros((12, 80), bool)
+    for j in (2, 32, 62):
+        free[2:10, j:j + 8] = True  # three rooms in a row
+    free[5:7, 10:62] = True  # one thin passage along all of them
+    rects = sorted(tessellate(free, min_cells=4, max_cells=20), key=lambda r: r[1])
+    pairs = [(a, b) for a, b, _ in corridor_edges(free, rects)]
+    assert pairs == [(0, 1), (1, 2)]
+
+
+def test_platform_sets_the_footprint():
+    cfg = PlacesConfig()
+    assert resolve_platform(cfg, "handheld") == (
+        PlacesConfig(robot_radius_m=cfg.handheld_radius_m, trajectory_radius_m=cfg.handheld_trajectory_radius_m),
+        "handheld")
+    for hint in ("robot", "unknown", None):
+        assert resolve_platform(cfg, hint) == (cfg, "robot")
+    forced = PlacesConfig(platform="robot")
+    assert resolve_platform(forced, "handheld") == (forced, "robot")
+    person = PlacesConfig(platform="handheld", handheld_radius_m=0.12)
+    assert resolve_platform(person, None)[0].robot_radius_m == 0.12
 
 
 # -- the real 7-Scenes frames ------------------------------------------------------------------

@@ -69,6 +69,7 @@ def test_7scenes_ingest_1000_frames_poses_exact_and_up(daaam, tmp_path):
     np.testing.assert_allclose(info.up_world, -g / np.linalg.norm(g), atol=1e-12)
     assert info.extra["source_format"] == "7scenes"
     assert info.extra["streams"]["poses"] == "frames/frame-*.pose.txt"
+    assert info.platform == "handheld" and summary["platform"] == "handheld"
 
     # Decoded images equal cv2's decoding of the original files; frame 33 holds 65535 (no reading) pixels.
     raw33 = cv2.imread(str(src / "frames" / "frame-000033.depth.png"), cv2.IMREAD_UNCHANGED)
@@ -231,6 +232,14 @@ def test_tum_folder_pairs_interpolates_and_uses_fr1_intrinsics(daaam, tmp_path):
     assert np.array_equal(frames[2].depth_m, _depth_cv2(
         shared_data("open3d_testdata/single_frames_real/TUM_depth.png"), 1 / 5000))
     assert json.loads((run / "ingest" / "summary.json").read_text())["streams"]["intrinsics"] == "TUM freiburg1 default"
+    assert summary["platform"] == "handheld"
+
+
+def test_tum_pioneer_sequences_are_robots():
+    from daaam_cli.sources.folders import tum_platform
+
+    assert tum_platform(Path("rgbd_dataset_freiburg2_pioneer_360")) == "robot"
+    assert tum_platform(Path("rgbd_dataset_freiburg1_xyz")) == "handheld"
 
 
 def test_tum_camera_yaml_overrides_folder_name_and_pose_tolerance(tmp_path):

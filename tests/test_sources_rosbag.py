@@ -126,7 +126,7 @@ def test_image_bag_ingests_with_poses_intrinsics_and_images(daaam, scene, tmp_pa
     assert info.num_frames == len(scene)
     assert info.extra["source_format"] == ("mcap" if storage == "mcap_file" else "rosbag")
     assert info.extra["world_frame"] == bf.WORLD and info.extra["camera_frame"] == bf.CAMERA
-    assert info.extra["up_world"] == [0.0, 0.0, 1.0]
+    assert info.extra["up_world"] == [0.0, 0.0, 1.0] and info.platform == "unknown"
     assert info.extra["streams"]["rgb"] == bag.topics["rgb"]
     assert info.extra["streams"]["depth"] == bag.topics["depth"]
     assert info.extra["streams"]["camera_info"] == bf.INFO_TOPIC

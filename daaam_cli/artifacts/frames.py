@@ -220,6 +220,11 @@ class FramesInfo:
         up = self.extra.get("up_world")
         return None if up is None else np.asarray(up, dtype=np.float64)
 
+    @property
+    def platform(self) -> str:
+        """What carried the camera, as the source knows it: "handheld" | "robot" | "unknown"."""
+        return str(self.extra.get("platform") or "unknown")
+
 
 def frames_info(path: Path) -> FramesInfo:
     import pyarrow.parquet as pq

@@ -29,6 +29,8 @@ MAP_PLACES = "map/places.parquet"
 MAP_PLACE_EDGES = "map/place_edges.parquet"
 MAP_BACKGROUND_MESH = "map/background_mesh.ply"
 MAP_TRAJECTORY = "map/trajectory.parquet"
+MAP_TRAVERSABILITY_PNG = "map/traversability.png"
+MAP_TRAVERSABILITY_NPZ = "map/traversability.npz"
 MAP_SUMMARY = "map/summary.json"
 MAP_DEBUG_DIR = "map/debug"
 

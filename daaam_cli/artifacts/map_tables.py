@@ -18,7 +18,7 @@ from daaam_cli.errors import ArtifactError
 OBS_FORMAT, FRAG_FORMAT, PLACES_FORMAT, EDGES_FORMAT, TRAJ_FORMAT = (
     "daaam.map.observations", "daaam.map.fragments", "daaam.map.places", "daaam.map.place_edges",
     "daaam.map.trajectory")
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: place_edges via / length_m
 MAJOR = 1
 
 
@@ -63,7 +63,8 @@ def places_schema() -> Any:
 def edges_schema() -> Any:
     import pyarrow as pa
 
-    return pa.schema([("place_a", pa.int32()), ("place_b", pa.int32()), ("overlap_m", pa.float64())])
+    return pa.schema([("place_a", pa.int32()), ("place_b", pa.int32()), ("overlap_m", pa.float64()),
+                      ("via", pa.string()), ("length_m", pa.float64())])
 
 
 def trajectory_schema() -> Any:

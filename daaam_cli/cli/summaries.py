@@ -48,6 +48,8 @@ def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
                   f"{s.get('dropped_other')} other (of {s.get('candidates')} candidates)")
     up = s.get("up_world")
     table.add_row("world up", _vec(up) if up else "unknown (estimated by map)")
+    if s.get("platform") and s["platform"] != "unknown":
+        table.add_row("platform", f"{s['platform']} camera (sets the places footprint: map.places.platform)")
     if s.get("world_frame") or s.get("camera_frame"):
         table.add_row("frames (tf)", f"{s.get('world_frame')} → {s.get('camera_frame')}")
     for note in s.get("notes") or []:
@@ -64,9 +66,16 @@ def print_map_summary(outcome: StageOutcome, run: Path) -> None:
     table.add_row("background", f"{s.get('background_vertices')} vertices, {s.get('background_triangles')} triangles")
     table.add_row("up / floor", f"{_vec(s.get('up_world') or [])} ({s.get('up_source')}), floor at "
                   f"{s.get('floor_height_m'):.3f} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")
-    table.add_row("places", f"{s.get('places')} places, {s.get('place_edges')} edges")
+    corridor = f" ({s['corridor_edges']} through corridors)" if s.get("corridor_edges") else ""
+    table.add_row("places", f"{s.get('places')} places, {s.get('place_edges')} edges{corridor}")
+    if s.get("platform"):
+        table.add_row("footprint", f"{s['platform']}, radius {s.get('footprint_radius_m', 0):.2f} m "
+                      "(map.places.platform)")
     for name, t in (s.get("timings") or {}).items():
-        table.add_row(f"  {name}", f"{t['median_ms']:.1f} ms/frame median, {t['total_s']:.1f} s total")
+        if t.get("count") == 1:
+            table.add_row(f"  {name}", f"{t['total_s'] * 1e3:.0f} ms once")
+        else:
+            table.add_row(f"  {name}", f"{t['median_ms']:.1f} ms/frame median, {t['total_s']:.1f} s total")
     if s.get("debug_images"):
         table.add_row("debug images", str(run / "map" / "debug"))
     _close_table(table, outcome)

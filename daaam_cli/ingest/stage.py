@@ -58,6 +58,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
             "world_frame": info.world_frame,
             "camera_frame": info.camera_frame,
             "up_world": info.up_world,
+            "platform": info.platform,
         }
         first_ns = last_ns = None
         kept = 0
@@ -95,6 +96,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
             "world_frame": info.world_frame,
             "camera_frame": info.camera_frame,
             "up_world": info.up_world,
+            "platform": info.platform,
             "frames": kept,
             "first_stamp_ns": first_ns,
             "duration_s": round(duration_s, 3),

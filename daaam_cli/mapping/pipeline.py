@@ -18,7 +18,7 @@ from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
-from daaam_cli.mapping.places import PlacesResult, extract_places
+from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
 from daaam_cli.mapping.segment import make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
@@ -98,12 +98,14 @@ class _PlaceView:
 class MapStep:
     cfg: MapConfig
     up_world: np.ndarray | None = None
+    platform: str | None = None  # the source's hint ("handheld" | "robot" | "unknown")
     timings_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
     def __post_init__(self) -> None:
         import cv2
 
         cv2.setNumThreads(1)
+        self.places_cfg, self.platform_used = resolve_platform(self.cfg.places, self.platform)
         context: dict[str, Any] = {}
         if self.up_world is not None:
             context["up_world"] = tuple(float(v) for v in self.up_world)
@@ -218,7 +220,8 @@ class MapStep:
         obstacles = np.concatenate(static_pts) if static_pts else None
         T = np.stack([p[2] for p in self.poses]) if self.poses else np.zeros((0, 4, 4))
         places = extract_places(surface.points_xyz, surface.normals_xyz, T, self.up_world, obstacles,
-                                self.cfg.places, free_space=self.free_space)
+                                self.places_cfg, free_space=self.free_space)
+        places.platform = self.platform_used
         fragments, dropped = drop_floor_fragments(fragments, places, self.cfg.floor_fragment_max_height_m)
         track_to_fragment = {f.track_id: f.fragment_id for f in fragments}
         seen = self._place_visibility(places)

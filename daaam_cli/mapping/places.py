@@ -40,7 +40,15 @@ Steps, all in the world frame with the up direction explicit (never assumed to b
    that shared segment is traversable on both sides (both rectangles are), which is the
    paper's "adjacent sides labelled traversable" test applied to the part of the side the
    two rectangles share (a side label covers the whole side and may be dominated by what
-   lies beyond the rest of it).
+   lies beyond the rest of it). Rectangles linked through traversable cells that no rectangle
+   covers (a passage narrower than the minimum side, e.g. the 0.5 m between a table and a
+   counter) are connected too (``corridor_edges``): the field is the robot's configuration
+   space, so such a chain of cells is a passage it fits through; per passage, a minimum
+   spanning tree of walking distances joins the rectangles along it.
+
+The footprint depends on what carried the camera (``platform``): a robot (``robot_radius_m``,
+0.3 m) or a person (``handheld_radius_m``, 0.1 m: a person turns sideways through a gap a robot
+cannot pass); ``auto`` takes the source's word (:func:`resolve_platform`).
 
 Pure numpy/scipy; the background volume hands in its surface points and normals.
 """
@@ -50,7 +58,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -72,11 +80,28 @@ class PlacesConfig:
     robot_height_m: float = field(default=1.5, metadata=doc(
         "Surfaces higher than this above the floor do not block the robot, metres."))
     robot_radius_m: float = field(default=0.3, metadata=doc(
-        "Radius of the robot footprint: cells closer than this to an obstacle are not traversable."))
+        "Radius of the robot footprint: cells closer than this to an obstacle are not traversable "
+        "(platform robot)."))
+    platform: Literal["auto", "robot", "handheld"] = field(default="auto", metadata=doc(
+        "What carried the camera, which sets the footprint: 'robot' uses robot_radius_m and "
+        "trajectory_radius_m, 'handheld' (a person) handheld_radius_m and "
+        "handheld_trajectory_radius_m; 'auto' takes the source's word (7-Scenes, TUM RGB-D except "
+        "its pioneer sequences, Replica and ICL-NUIM folders are hand-held; bags and MCAP files "
+        "are robots)."))
+    handheld_radius_m: float = field(default=0.1, metadata=doc(
+        "Footprint radius of a person carrying the camera, metres: a person passes a 0.5 m gap "
+        "between a table and a counter by turning sideways (a body about 0.2-0.25 m deep)."))
+    handheld_trajectory_radius_m: float = field(default=0.4, metadata=doc(
+        "Radius around a hand-held camera's path marked as floor, metres: the person walked "
+        "there, and a hand-held camera rarely looks at the floor it is carried over."))
     min_side_m: float = field(default=0.4, metadata=doc("Smallest rectangle side, metres."))
     max_side_m: float = field(default=2.0, metadata=doc("Largest rectangle side, metres (uniform coverage)."))
     min_edge_overlap_m: float = field(default=0.2, metadata=doc(
         "Two rectangles are connected when they touch along at least this length, metres."))
+    corridor_edges: bool = field(default=True, metadata=doc(
+        "Also connect rectangles linked through traversable cells too narrow for a rectangle of "
+        "their own (a passage narrower than min_side_m plus the footprint): a minimum spanning "
+        "tree of walking distances per passage."))
     floor_normal_max_angle_deg: float = field(default=30.0, metadata=doc(
         "Surface points whose normal is within this angle of up face up (floor / horizontal planes)."))
     floor_bin_m: float = field(default=0.02, metadata=doc("Bin of the floor height histogram, metres."))
@@ -128,6 +153,20 @@ class PlacesConfig:
     seed: int = field(default=0, metadata=doc("Seed of the RANSAC sampler (deterministic)."))
 
 
+def resolve_platform(cfg: PlacesConfig, source_platform: str | None) -> tuple[PlacesConfig, str]:
+    """The config with the footprint of the platform in effect (``cfg.platform``, or the source's
+    hint when it is ``auto``; unknown sources are robots) → (config, platform)."""
+    import dataclasses
+
+    platform = cfg.platform
+    if platform == "auto":
+        platform = "handheld" if source_platform == "handheld" else "robot"
+    if platform == "handheld":
+        cfg = dataclasses.replace(cfg, robot_radius_m=cfg.handheld_radius_m,
+                                  trajectory_radius_m=cfg.handheld_trajectory_radius_m)
+    return cfg, platform
+
+
 @dataclass
 class Place:
     """One traversable rectangle. Positions in the world frame, metres."""
@@ -149,7 +188,9 @@ class Place:
 class PlaceEdge:
     place_a: int
     place_b: int
-    overlap_m: float  # length of the shared side segment
+    overlap_m: float  # via "side": length of the shared side segment; via "corridor": 0
+    via: str = "side"  # "side": the rectangles touch; "corridor": linked by leftover traversable cells
+    length_m: float = 0.0  # walking distance centre to centre through traversable cells
 
 
 @dataclass
@@ -205,6 +246,8 @@ class PlacesResult:
     up_prior_world: np.ndarray | None = None  # (3,) the given / estimated up before the floor refit
     note: str = ""
     timings_ms: dict[str, float] = field(default_factory=dict)
+    platform: str = "robot"  # whose footprint was used (see resolve_platform)
+    footprint_radius_m: float = 0.0  # the robot radius in effect
 
     def to_networkx(self) -> Any:
         """The places graph as a ``networkx.Graph`` (nodes: place ids; edge attr ``overlap_m``)."""
@@ -663,6 +706,81 @@ def touching_edges(rects: list[tuple[int, int, int, int]], min_overlap_cells: in
     return sorted(out)
 
 
+def corridor_edges(traversable: np.ndarray, rects: list[tuple[int, int, int, int]],
+                   connected: set[tuple[int, int]] | None = None) -> list[tuple[int, int, float]]:
+    """Rectangles linked through traversable cells that no rectangle covers (a strip narrower
+    than the minimum side: the gap between a table and a counter) → (index_a, index_b,
+    path_cells) with index_a < index_b: the walking distance in cells between the two
+    rectangle centres through the strip.
+
+    The traversable field is already the configuration space of the robot (obstacles grown by
+    its footprint), so any 4-connected chain of traversable cells is a passage it fits through.
+    Per leftover component, the rectangles bordering it are joined by a minimum spanning tree of
+    their geodesic distances (one edge per hop along a corridor, not all pairs); pairs already
+    in ``connected`` (touching rectangles) keep their side edge.
+    """
+    from scipy.ndimage import label as cc_label
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
+
+    if len(rects) < 2:
+        return []
+    trav = np.asarray(traversable, dtype=bool)
+    H, W = trav.shape
+    owner = np.full((H, W), -1, np.int64)
+    for n, (i0, j0, i1, j1) in enumerate(rects):
+        owner[i0:i1 + 1, j0:j1 + 1] = n
+    leftover = trav & (owner < 0)
+    comp, n_comp = cc_label(leftover)
+    if n_comp == 0:
+        return []
+    connected = connected or set()
+    # the graph: every traversable cell (leftover and rectangle cells), 4-neighbour steps of 1
+    idx = np.full((H, W), -1, np.int64)
+    idx[trav] = np.arange(int(trav.sum()))
+    rows, cols = [], []
+    for di, dj in ((1, 0), (0, 1)):
+        a = idx[: H - di, : W - dj]
+        b = idx[di:, dj:]
+        ok = (a >= 0) & (b >= 0)
+        # within one rectangle or leftover↔rectangle/leftover; never straight from one
+        # rectangle into another (that is a side edge, or no edge)
+        oa, ob = owner[: H - di, : W - dj][ok], owner[di:, dj:][ok]
+        keep = (oa < 0) | (ob < 0) | (oa == ob)
+        rows.append(a[ok][keep])
+        cols.append(b[ok][keep])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    n_nodes = int(trav.sum())
+    graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(n_nodes, n_nodes)).tocsr()
+    centres = np.array([idx[(i0 + i1) // 2, (j0 + j1) // 2] for i0, j0, i1, j1 in rects])
+    out: list[tuple[int, int, float]] = []
+    for k in range(1, n_comp + 1):
+        cells = comp == k
+        grown = np.zeros_like(cells)
+        grown[1:, :] |= cells[:-1, :]
+        grown[:-1, :] |= cells[1:, :]
+        grown[:, 1:] |= cells[:, :-1]
+        grown[:, :-1] |= cells[:, 1:]
+        members = np.unique(owner[grown & (owner >= 0)])
+        if len(members) < 2:
+            continue
+        # walking distances restricted to this component plus the bordering rectangles
+        allowed = cells | np.isin(owner, members)
+        sub_nodes = idx[allowed]
+        sub = graph[sub_nodes][:, sub_nodes]
+        pos = {int(v): n for n, v in enumerate(sub_nodes)}
+        src = [pos[int(centres[m])] for m in members]
+        dist = dijkstra(sub, directed=False, indices=src)[:, src]
+        finite = np.where(np.isfinite(dist), dist, 0.0)
+        tree = minimum_spanning_tree(coo_matrix(np.triu(finite + (finite > 0) * 1e-9, 1))).tocoo()
+        for a, b in zip(tree.row, tree.col, strict=True):
+            ia, ib = sorted((int(members[a]), int(members[b])))
+            if (ia, ib) not in connected and np.isfinite(dist[a, b]):
+                out.append((ia, ib, float(dist[a, b])))
+    return sorted(set(out))
+
+
 # -- 4. everything together ---------------------------------------------------------------------
 
 def extract_places(surface_points_xyz: np.ndarray, surface_normals_xyz: np.ndarray | None = None,
@@ -742,9 +860,14 @@ def extract_places(surface_points_xyz: np.ndarray, surface_normals_xyz: np.ndarr
             cell_box=(int(i0), int(j0), int(i1), int(j1)),
         ))
     min_overlap = max(1, int(math.ceil(cfg.min_edge_overlap_m / cell - 1e-9)))
-    edges = [PlaceEdge(a, b, n * cell) for a, b, n in touching_edges(rects, min_overlap)]
+    edges = [PlaceEdge(a, b, n * cell, "side", float(np.linalg.norm(places[a].centre_xyz - places[b].centre_xyz)))
+             for a, b, n in touching_edges(rects, min_overlap)]
+    if cfg.corridor_edges:
+        linked = {(e.place_a, e.place_b) for e in edges}
+        edges += [PlaceEdge(a, b, 0.0, "corridor", n * cell) for a, b, n in corridor_edges(grid.traversable, rects, linked)]
+        edges.sort(key=lambda e: (e.place_a, e.place_b))
     t_end = time.perf_counter()
     timings.update(grid_ms=1e3 * (t_grid - t_floor), tessellate_ms=1e3 * (t_tess - t_grid),
                    places_ms=1e3 * (t_end - t_tess), total_ms=1e3 * (t_end - t0))
     return PlacesResult(up, source, float(floor_h), True, places, edges, grid, up_prior_world=up_prior,
-                        timings_ms=timings)
+                        timings_ms=timings, footprint_radius_m=float(cfg.robot_radius_m))

@@ -84,11 +84,16 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
     write_table(run / layout.MAP_PLACE_EDGES, pa.Table.from_pydict({
         "place_a": [e.place_a for e in pr.edges], "place_b": [e.place_b for e in pr.edges],
         "overlap_m": [float(e.overlap_m) for e in pr.edges],
+        "via": [e.via for e in pr.edges], "length_m": [float(e.length_m) for e in pr.edges],
     }, schema=mt.edges_schema()), _header(mt.EDGES_FORMAT, cfg_hash))
     write_table(run / layout.MAP_TRAJECTORY, pa.Table.from_pydict({
         "frame_index": [p[0] for p in result.poses], "stamp_ns": [p[1] for p in result.poses],
         "T_world_cam": [np.asarray(p[2]).ravel().tolist() for p in result.poses],
     }, schema=mt.trajectory_schema()), _header(mt.TRAJ_FORMAT, cfg_hash))
+    from daaam_cli.mapping.debug import write_traversability
+
+    cam_xyz = np.asarray([np.asarray(p[2])[:3, 3] for p in result.poses]).reshape(-1, 3)
+    write_traversability(run / layout.MAP_TRAVERSABILITY_PNG, run / layout.MAP_TRAVERSABILITY_NPZ, pr, cam_xyz)
     mesh = result.background.extract_mesh()
     if mesh.has_vertex_colors():  # TSDF colour averages can overshoot [0, 1] slightly
         mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors), 0.0, 1.0))
@@ -97,7 +102,8 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         if not o3d.io.write_triangle_mesh(str(ply), mesh):
             raise InputError(f"could not write the background mesh to '{run / layout.MAP_BACKGROUND_MESH}'")
         ply.replace(tmp)
-    timings = {k: {"median_ms": round(float(np.median(v)), 3), "total_s": round(float(np.sum(v)) / 1e3, 3)}
+    timings = {k: {"median_ms": round(float(np.median(v)), 3), "total_s": round(float(np.sum(v)) / 1e3, 3),
+                   "count": len(v)}
                for k, v in result.timings_ms.items() if v}
     summary = {
         "frames": len(result.poses),
@@ -109,6 +115,9 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "floor_fragments_dropped": result.floor_fragments_dropped,
         "places": len(pr.places),
         "place_edges": len(pr.edges),
+        "corridor_edges": sum(e.via == "corridor" for e in pr.edges),
+        "platform": pr.platform,
+        "footprint_radius_m": pr.footprint_radius_m,
         "traversable_cells": int(pr.grid.traversable.sum()) if pr.grid is not None else 0,
         "free_space_floor_cells": (int(pr.grid.floor_from_free_space.sum())
                                    if pr.grid is not None and pr.grid.floor_from_free_space is not None else 0),
@@ -142,7 +151,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
     fingerprint = map_fingerprint(cfg, ingest.get("fingerprint"), n_debug)
 
     def body() -> dict[str, Any]:
-        step = MapStep(cfg.map, info.up_world)
+        step = MapStep(cfg.map, info.up_world, info.platform)
         stride = max(1, cfg.map.frame_stride)
         debug_every = max(1, info.num_frames // max(1, n_debug)) if n_debug else 0
         debug_dir = run / layout.MAP_DEBUG_DIR

@@ -168,7 +168,8 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
                     break
                 if step is None:
                     up = state.get("up_world")
-                    step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64))
+                    step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64),
+                                   state.get("platform"))
                     state["step"] = step
                     size_wh = (frame.intrinsics.width, frame.intrinsics.height)
                 w = frame.index // W
@@ -234,7 +235,9 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
     # up_world is known from the source only once ingest opened it; take it from the first frame's source info
     from daaam_cli.sources.base import open_source
 
-    state["up_world"] = open_source(Path(src), cfg.ingest).info.up_world
+    source_info = open_source(Path(src), cfg.ingest).info
+    state["up_world"] = source_info.up_world
+    state["platform"] = source_info.platform
     for t in threads:
         t.start()
     try:

@@ -35,6 +35,7 @@ class SourceInfo:
     world_frame: str | None = None
     camera_frame: str | None = None
     up_world: list[float] | None = None  # unit vector of "up" in the world frame, when known
+    platform: str = "unknown"  # what carried the camera: "handheld" | "robot" | "unknown"
 
 
 class Source(Protocol):

@@ -476,6 +476,11 @@ def _tum_calib(folder: Path, stats: SourceStats) -> tuple[_Calib, str]:
     )
 
 
+def tum_platform(folder: Path) -> str:
+    """TUM RGB-D sequences are hand-held except the ``pioneer`` ones (camera on a Pioneer robot)."""
+    return "robot" if "pioneer" in folder.name.lower() else "handheld"
+
+
 def open_tum(path: Path, cfg: Any) -> FolderSource:
     """TUM RGB-D folder (``rgb.txt``, ``depth.txt``, ``groundtruth.txt``)."""
     root = Path(path)
@@ -512,7 +517,7 @@ def open_tum(path: Path, cfg: Any) -> FolderSource:
     info = SourceInfo(path=root, format="tum", streams={
         "rgb": _rel(folder / "rgb.txt", root), "depth": _rel(folder / "depth.txt", root),
         "poses": _rel(gt_path, root), "intrinsics": calib_src,
-    })
+    }, platform=tum_platform(folder))
     return FolderSource(info, stats, entries, intr, unit)
 
 
@@ -578,7 +583,7 @@ def open_7scenes(path: Path, cfg: Any) -> FolderSource:
     }
     if g_path is not None:
         streams["gravity"] = _rel(g_path, root)
-    info = SourceInfo(path=root, format="7scenes", streams=streams, up_world=up)
+    info = SourceInfo(path=root, format="7scenes", streams=streams, up_world=up, platform="handheld")
     return FolderSource(info, stats, entries, intr, unit)
 
 
@@ -653,7 +658,7 @@ def open_replica(path: Path, cfg: Any) -> FolderSource:
     info = SourceInfo(path=root, format="replica", streams={
         "rgb": _rel(results / "frame*.jpg", root), "depth": _rel(results / "depth*.png", root),
         "poses": _rel(traj_path, root), "intrinsics": _rel(cam_path, root),
-    })
+    }, platform="handheld")
     return FolderSource(info, stats, entries, intr, unit)
 
 
@@ -757,6 +762,6 @@ def open_icl(path: Path, cfg: Any) -> FolderSource:
     info = SourceInfo(path=root, format="icl", streams={
         "rgb": _rel(colour_dir, root) + "/*" + entries[0].rgb.suffix, "depth": _rel(depth_dir, root) + "/*.png",
         "poses": _rel(log_path, root), "intrinsics": calib_src,
-    })
+    }, platform="handheld")
     unit = _folder_unit(cfg, MM_DEPTH_UNIT_M)
     return FolderSource(info, stats, entries, intr, unit)

@@ -43,7 +43,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 SEVEN_SCENES = REPO.parent / "shared" / "data" / "7scenes_redkitchen_tsdf"
 TARGET_FPS = 10.0
-SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "places")
+from daaam_cli.mapping.pipeline import SUBSTAGES  # noqa: E402
 
 
 def cli(*args: object) -> None:
@@ -98,7 +98,7 @@ def print_result(r: dict) -> None:
     print(f"\n{r['input']}: {r['frames']} frames {r['image']}, {r['fragments']} fragments, {r['places']} places")
     print(f"  {'sub-stage':<12}{'median ms/frame':>17}{'mean ms/frame':>15}{'total s':>10}")
     for stage, v in r["substages"].items():
-        note = "  (once, at the end; mean = spread over the frames)" if stage == "places" else ""
+        note = "  (once, at the end; mean = spread over the frames)" if stage in ("finalize", "places") else ""
         print(f"  {stage:<12}{v['median_ms']:>17.1f}{v['mean_ms']:>15.1f}{v['total_s']:>10.2f}{note}")
     print(f"  {'other':<12}{'':>17}{1e3 * r['other_s'] / r['frames']:>15.1f}{r['other_s']:>10.2f}"
           "  (decode, mesh extraction, writing map/)")

@@ -213,3 +213,53 @@ def test_merge_tracks_folds_observations_in_frame_order():
     assert len(frags) == 1 and frags[0].num_obs == 10
     assert frags[0].obs_frame_index.tolist() == list(range(10))
     np.testing.assert_allclose(frags[0].centroid_xyz[2], 2.0, atol=0.05)
+
+
+def _views_and_check(seq):
+    from daaam_cli.mapping.views import make_view, seen_through_votes
+
+    views = [make_view(f) for f in seq.frames]
+    return views, lambda pts, seen: seen_through_votes(views, pts, seen)
+
+
+def test_motion_check_keeps_a_mover_dynamic_and_rejects_a_track_that_jumped_between_static_objects(room):
+    views, check = _views_and_check(room)
+    mover = next(b for b in room.boxes if b.path_end_xyz is not None)
+    a, b = (next(x for x in room.boxes if x.name == n) for n in ("table", "crate"))
+    half = 12  # the table is in view in frames 0-23, the crate in 0-7, 22-23 and 38-41
+    results = {}
+    for with_check in (False, True):
+        acc = FragmentAccumulator(seen_through=check if with_check else None)
+        for k, (f, inst) in enumerate(zip(room.frames, room.instance_ids, strict=True)):
+            m = inst == mover.instance_id
+            if m.sum() >= 30:
+                acc.add(f.index, f.stamp_ns, mover.instance_id, m, f)
+            # track 99 follows the table, then jumps to the crate 2.9 m away (a tracker error)
+            m = inst == (a.instance_id if k < half else b.instance_id)
+            if m.sum() >= 30:
+                acc.add(f.index, f.stamp_ns, 99, m, f)
+        results[with_check] = {fr.track_id: fr for fr in acc.finalize()}
+    # without the check the jump reads as motion
+    assert results[False][99].is_dynamic and results[False][99].motion_votes is None
+    jumped, moved = results[True][99], results[True][mover.instance_id]
+    t, c = jumped.motion_votes
+    assert not jumped.is_dynamic and t + c >= 50 and t < 0.2 * (t + c), jumped.motion_votes
+    assert jumped.trajectory_xyz is None and np.all(jumped.extent_xyz > 0.5)  # both boxes' points kept
+    t, c = moved.motion_votes
+    assert moved.is_dynamic and t >= 0.2 * (t + c), moved.motion_votes
+
+
+def test_seen_through_votes_on_a_wall_and_the_space_in_front_of_it():
+    from daaam_cli.mapping.views import DepthView, seen_through_votes
+
+    K = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
+    wall = DepthView(2_000_000_000, np.eye(4), K, (160, 120), np.full((8, 10), 3.0, np.float32), 16)
+    hidden = DepthView(2_000_000_000, np.eye(4), K, (160, 120), np.full((8, 10), 1.0, np.float32), 16)
+    on_wall = np.array([[0.0, 0.0, 3.05], [0.3, 0.2, 2.95]])
+    in_front = np.array([[0.0, 0.0, 2.0], [0.2, -0.1, 1.5]])
+    seen = np.zeros(2, np.int64)
+    assert seen_through_votes([wall], on_wall, seen) == (0, 2)
+    assert seen_through_votes([wall], in_front, seen) == (2, 0)
+    assert seen_through_votes([hidden], in_front, seen) == (0, 0)  # occluded: no vote
+    # views before (or within after_s of) the last observation do not vote
+    assert seen_through_votes([wall], in_front, np.full(2, 1_500_000_000)) == (0, 0)

@@ -62,7 +62,8 @@ def print_map_summary(outcome: StageOutcome, run: Path) -> None:
     table = _open_table("map", outcome, run, run / "map")
     table.add_row("frames", str(s.get("frames")))
     table.add_row("observations", f"{s.get('observations')} in {s.get('tracks')} tracks")
-    table.add_row("fragments", f"{s.get('fragments')} ({s.get('dynamic_fragments')} dynamic)")
+    rejected = f"; {s['dynamic_rejected']} rejected by the motion check" if s.get("dynamic_rejected") else ""
+    table.add_row("fragments", f"{s.get('fragments')} ({s.get('dynamic_fragments')} dynamic{rejected})")
     table.add_row("background", f"{s.get('background_vertices')} vertices, {s.get('background_triangles')} triangles")
     table.add_row("up / floor", f"{_vec(s.get('up_world') or [])} ({s.get('up_source')}), floor at "
                   f"{s.get('floor_height_m'):.3f} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")

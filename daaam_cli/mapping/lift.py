@@ -12,6 +12,7 @@ The same calls serve the batch stage (feed every frame, finalize once) and a rea
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,22 @@ class LiftConfig:
         "object's size (the median over observations of the largest side of the observed points' "
         "5-95 % box): the centroid of the visible surface of a static object shifts by up to its "
         "size as the viewpoint changes (a 1.2 m table seen from both ends: 0.9-1.1 m)."))
+    motion_check: bool = field(default=True, metadata=doc(
+        "Confirm a dynamic fragment by looking through the space it left: the surface points of "
+        "its earlier positions are projected into frames taken after they were last observed; "
+        "it stays dynamic unless those frames mostly still see a surface there (a long counter "
+        "seen piece by piece has a travelling centroid too, but its surface never goes away)."))
+    motion_min_through: float = field(default=0.2, metadata=doc(
+        "Motion check: the fraction of votes that must see through the left-behind points "
+        "(7-Scenes false alarms: 0.001-0.04; a moved sim box: 0.5)."))
+    motion_min_votes: int = field(default=50, metadata=doc(
+        "Motion check: fewer votes (the old position was not looked at again) leave the fragment "
+        "dynamic."))
+    motion_margin_m: float = field(default=0.15, metadata=doc(
+        "Motion check: a return farther than this beyond a point sees through it; one within "
+        "this of it sees it still there, metres."))
+    motion_sample_points: int = field(default=400, metadata=doc(
+        "Motion check: left-behind points tested (evenly subsampled)."))
     smoothing_window: int = field(default=5, metadata=doc(
         "Running-median window (observations) applied to the per-observation centroids before "
         "the dynamic test."))
@@ -116,6 +133,7 @@ class Fragment:
     displacement_m: float  # centroid_spread_m minus the object's size (≥ 0): the move the dynamic test uses
     trajectory_stamp_ns: np.ndarray | None = None  # (K,) int64, dynamic fragments only
     trajectory_xyz: np.ndarray | None = None  # (K, 3) float64, smoothed centroids
+    motion_votes: tuple[int, int] | None = None  # motion check (through, consistent); None: not tested
 
     @property
     def num_points(self) -> int:
@@ -197,8 +215,13 @@ class FragmentAccumulator:
     the voxel update; it never touches other tracks.
     """
 
-    def __init__(self, config: LiftConfig | None = None) -> None:
+    def __init__(self, config: LiftConfig | None = None,
+                 seen_through: Callable[[np.ndarray, np.ndarray], tuple[int, int]] | None = None) -> None:
+        """``seen_through(points_xyz, last_seen_ns) -> (through, consistent)`` answers the motion
+        check (``config.motion_check``; :func:`daaam_cli.mapping.views.seen_through_votes` over
+        the frames mapped so far); without it, the centroid test alone decides."""
         self.config = config or LiftConfig()
+        self.seen_through = seen_through
         self._tracks: dict[int, _TrackState] = {}
         self._next_fragment_id = 0
 
@@ -394,6 +417,12 @@ class FragmentAccumulator:
         size = float(np.median(extents[valid_idx])) if valid_idx.size else 0.0
         displacement = max(0.0, spread - size)
         is_dynamic = displacement > thr
+        votes = None
+        if is_dynamic and cfg.motion_check and self.seen_through is not None:
+            votes = self._motion_votes(state, smooth)
+            through, consistent = votes
+            if through + consistent >= cfg.motion_min_votes and through < cfg.motion_min_through * (through + consistent):
+                is_dynamic = False  # the surface it "left" is still there: a static object seen piecewise
         sel = np.ones(store.keys.size, dtype=bool)
         traj_stamp = traj_xyz = None
         if is_dynamic:
@@ -443,6 +472,21 @@ class FragmentAccumulator:
             displacement_m=displacement,
             trajectory_stamp_ns=traj_stamp,
             trajectory_xyz=traj_xyz,
+            motion_votes=votes,
         )
         self._next_fragment_id += 1
         return frag
+
+    def _motion_votes(self, state: _TrackState, smooth: np.ndarray) -> tuple[int, int]:
+        """Seen-through votes on the voxels this track saw away from its final position."""
+        cfg = self.config
+        store = state.store
+        assert store is not None and self.seen_through is not None
+        pts = store.sums_xyz / store.counts.astype(np.float64)[:, None]
+        left = np.flatnonzero(np.linalg.norm(pts - smooth[-1], axis=1) > 0.5)
+        if left.size == 0:
+            return 0, 0
+        if left.size > cfg.motion_sample_points:
+            left = left[np.linspace(0, left.size - 1, cfg.motion_sample_points).astype(np.int64)]
+        last_seen = np.asarray(state.stamp_ns, dtype=np.int64)[store.last_obs[left]]
+        return self.seen_through(pts[left], last_seen)

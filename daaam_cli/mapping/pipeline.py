@@ -22,8 +22,9 @@ from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platf
 from daaam_cli.mapping.segment import make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
+from daaam_cli.mapping.views import DepthView, in_view, make_view, seen_through_votes
 
-SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "places")
+SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "finalize", "places")
 
 
 @dataclass
@@ -83,18 +84,6 @@ def drop_floor_fragments(fragments: list[Fragment], places: PlacesResult,
 
 
 @dataclass
-class _PlaceView:
-    """A coarse record of each frame for the place visibility test done at the end."""
-
-    stamp_ns: int
-    T_world_cam: np.ndarray
-    K: np.ndarray
-    size: tuple[int, int]
-    depth_small: np.ndarray  # (h, w) float32 min-pooled depth, 0 = none
-    scale: int
-
-
-@dataclass
 class MapStep:
     cfg: MapConfig
     up_world: np.ndarray | None = None
@@ -123,12 +112,12 @@ class MapStep:
             self.tracker: Tracker | GroundTruthTracker = GroundTruthTracker()
         else:
             self.tracker = Tracker(self.cfg.tracker)
-        self.lifter = FragmentAccumulator(self.cfg.lift)
+        self.lifter = FragmentAccumulator(self.cfg.lift, seen_through=self._seen_through)
         self.background = BackgroundVolume(self.cfg.background)
         self.free_space = FreeSpaceGrid(self.cfg.free_space) if self.cfg.places.free_space else None
         self.rows: list[ObservationRow] = []
         self.poses: list[tuple[int, int, np.ndarray]] = []
-        self._views: list[_PlaceView] = []
+        self._views: list[DepthView] = []
         self._count = 0
         self.frames_without_depth = 0
         self.merged: dict[int, int] = {}  # track id → the track it was folded into
@@ -172,7 +161,7 @@ class MapStep:
                 self.free_space.integrate(frame)
             self._tick("freespace", t)
         self.poses.append((frame.index, frame.stamp_ns, np.asarray(frame.T_world_cam)))
-        self._views.append(self._view(frame))
+        self._views.append(make_view(frame))
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
 
@@ -201,20 +190,11 @@ class MapStep:
         """The segmenter's running floor estimate along its up direction, when it keeps one."""
         return getattr(self.segmenter, "floor_height_m", None)
 
-    @staticmethod
-    def _view(frame: RGBDFrame, scale: int = 16) -> _PlaceView:
-        d = np.where(frame.depth_m > 0, frame.depth_m, np.inf)
-        h, w = d.shape
-        hs, ws = h // scale, w // scale
-        small = d[: hs * scale, : ws * scale].reshape(hs, scale, ws, scale).min(axis=(1, 3))
-        small = np.where(np.isfinite(small), small, 0.0).astype(np.float32)
-        return _PlaceView(frame.stamp_ns, np.asarray(frame.T_world_cam), frame.intrinsics.K, (w, h), small, scale)
-
     def finish(self) -> MapResult:
         """Fragments from the tracks, places from the background volume."""
         t = time.perf_counter()
         fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
-        track_to_fragment = {f.track_id: f.fragment_id for f in fragments}
+        t = self._tick("finalize", t)
         surface = self.background.extract_points()
         static_pts = [f.points_xyz for f in fragments if not f.is_dynamic and len(f.points_xyz)]
         obstacles = np.concatenate(static_pts) if static_pts else None
@@ -232,6 +212,10 @@ class MapStep:
         result.floor_fragments_dropped = dropped
         return result
 
+    def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:
+        lc = self.cfg.lift
+        return seen_through_votes(self._views, points_xyz, last_seen_ns, lc.motion_margin_m)
+
     def _place_visibility(self, places: PlacesResult) -> dict[int, tuple[int, int, int]]:
         """First/last stamp at which each place's floor point was in view and not occluded."""
         if not places.places or not self._views:
@@ -240,24 +224,10 @@ class MapStep:
         first = np.full(len(pts), -1, np.int64)
         last = np.full(len(pts), -1, np.int64)
         count = np.zeros(len(pts), np.int64)
-        max_d = self.cfg.place_visibility_depth_m
         for v in self._views:
-            R = v.T_world_cam[:3, :3]
-            p_cam = (pts - v.T_world_cam[:3, 3]) @ R
-            z = p_cam[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                u = v.K[0, 0] * p_cam[:, 0] / z + v.K[0, 2]
-                vv = v.K[1, 1] * p_cam[:, 1] / z + v.K[1, 2]
-            ok = (z > 0.1) & (z < max_d) & (u >= 0) & (u < v.size[0]) & (vv >= 0) & (vv < v.size[1])
-            idx = np.flatnonzero(ok)
-            if idx.size:
-                ui = np.clip((u[idx] // v.scale).astype(int), 0, v.depth_small.shape[1] - 1)
-                vi = np.clip((vv[idx] // v.scale).astype(int), 0, v.depth_small.shape[0] - 1)
-                d = v.depth_small[vi, ui]
-                # min-pooled depth (nearest surface in the block): visible unless something is in front
-                vis = (d > 0) & (z[idx] <= d + 0.5)
-                hit = idx[vis]
-                first[hit] = np.where(first[hit] < 0, v.stamp_ns, first[hit])
-                last[hit] = v.stamp_ns
-                count[hit] += 1
+            # min-pooled depth (nearest surface in the block): visible unless something is in front
+            hit = in_view(v, pts, self.cfg.place_visibility_depth_m)
+            first[hit] = np.where(first[hit] < 0, v.stamp_ns, first[hit])
+            last[hit] = v.stamp_ns
+            count[hit] += 1
         return {p.place_id: (int(first[k]), int(last[k]), int(count[k])) for k, p in enumerate(places.places)}

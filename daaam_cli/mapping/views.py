@@ -1,0 +1,88 @@
+"""Coarse per-frame depth views kept for tests done after the last frame.
+
+Each mapped frame leaves a :class:`DepthView`: its pose, intrinsics and a min-pooled depth
+image (the nearest surface in each ``scale``×``scale`` block, 40×30 at 640×480). Two questions
+are asked of them at the end of the map stage:
+
+- **place visibility** (:func:`in_view`): was a place's floor point in view and unoccluded, and
+  when (first / last seen of a place);
+- **seen through** (:func:`seen_through_votes`): where an object's surface was seen at one time,
+  did a later frame look straight through that point? Min pooling keeps this conservative: a
+  block counts as seen through only when even its nearest return lies beyond the point. A
+  static object's surface stays "consistent" (a return at its depth); the space a moved object
+  left is "seen through". The lifter uses it to confirm that a fragment whose centre travelled
+  really moved (a long counter seen piece by piece also has a travelling centroid).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from daaam_cli.core.types import RGBDFrame
+
+
+@dataclass
+class DepthView:
+    stamp_ns: int
+    T_world_cam: np.ndarray  # (4, 4)
+    K: np.ndarray  # (3, 3)
+    size: tuple[int, int]  # (width, height) of the full image
+    depth_small: np.ndarray  # (h, w) float32 min-pooled depth, 0 = none
+    scale: int
+
+
+def make_view(frame: RGBDFrame, scale: int = 16) -> DepthView:
+    d = np.where(frame.depth_m > 0, frame.depth_m, np.inf)
+    h, w = d.shape
+    hs, ws = h // scale, w // scale
+    small = d[: hs * scale, : ws * scale].reshape(hs, scale, ws, scale).min(axis=(1, 3))
+    small = np.where(np.isfinite(small), small, 0.0).astype(np.float32)
+    return DepthView(frame.stamp_ns, np.asarray(frame.T_world_cam), frame.intrinsics.K, (w, h), small, scale)
+
+
+def project(view: DepthView, points_xyz: np.ndarray, min_depth_m: float = 0.1,
+            max_depth_m: float = np.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World points → (indices of the points inside the image within the depth range, their
+    depth along the optical axis, the view's min-pooled depth at their block; 0 = no return)."""
+    R = view.T_world_cam[:3, :3]
+    p_cam = (np.asarray(points_xyz, dtype=np.float64) - view.T_world_cam[:3, 3]) @ R
+    z = p_cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = view.K[0, 0] * p_cam[:, 0] / z + view.K[0, 2]
+        v = view.K[1, 1] * p_cam[:, 1] / z + view.K[1, 2]
+    ok = (z > min_depth_m) & (z < max_depth_m) & (u >= 0) & (u < view.size[0]) & (v >= 0) & (v < view.size[1])
+    idx = np.flatnonzero(ok)
+    ui = np.clip((u[idx] // view.scale).astype(int), 0, view.depth_small.shape[1] - 1)
+    vi = np.clip((v[idx] // view.scale).astype(int), 0, view.depth_small.shape[0] - 1)
+    return idx, z[idx], view.depth_small[vi, ui]
+
+
+def in_view(view: DepthView, points_xyz: np.ndarray, max_depth_m: float, occlusion_margin_m: float = 0.5) -> np.ndarray:
+    """Indices of the points in view and not hidden behind a nearer surface."""
+    idx, z, d = project(view, points_xyz, max_depth_m=max_depth_m)
+    return idx[(d > 0) & (z <= d + occlusion_margin_m)]
+
+
+def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen_ns: np.ndarray,
+                       margin_m: float = 0.15, after_s: float = 1.0, max_depth_m: float = 4.0) -> tuple[int, int]:
+    """(through, consistent) votes over the views taken at least ``after_s`` after each point
+    was last observed: "through" when the view's nearest return in the point's block lies more
+    than ``margin_m`` beyond it, "consistent" when a return lies within ``margin_m`` of it.
+    Blocks with a nearer surface (occluded) or no return do not vote."""
+    pts = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
+    seen = np.asarray(last_seen_ns, dtype=np.int64).reshape(-1)
+    through = consistent = 0
+    if pts.shape[0] == 0:
+        return 0, 0
+    wait_ns = int(after_s * 1e9)
+    for view in views:
+        later = np.flatnonzero(view.stamp_ns > seen + wait_ns)
+        if later.size == 0:
+            continue
+        _, z, d = project(view, pts[later], min_depth_m=0.3, max_depth_m=max_depth_m)
+        ret = d > 0
+        through += int(np.count_nonzero(ret & (d > z + margin_m)))
+        consistent += int(np.count_nonzero(ret & (np.abs(d - z) <= margin_m)))
+    return through, consistent

@@ -145,3 +145,43 @@ def test_part_of_needs_points_and_skips_dynamic():
     assert len(reconcile([a, b])) == 2
     b.dynamic, b.points_xyz = False, None
     assert len(reconcile([a, b])) == 2
+
+
+Z_UP = np.array([0.0, 0.0, 1.0])
+
+
+def test_support_merge_joins_legs_of_another_colour_to_the_top_they_hold_up():
+    # A red table top (seen whole) on four white legs, each its own fragment with its own
+    # description and feature, all seen together: one table, described by its top.
+    top = _pfrag(0, _box_points([0, 0, 0.70], [1.2, 0.7, 0.75]), range(10), [1, 0, 0], [200, 30, 30])
+    top.descriptions = [("a red flat object about 1.2 m long", 0.0, 1.0)]
+    legs = []
+    for k, (x, y) in enumerate(((0, 0), (1.14, 0), (0, 0.64), (1.14, 0.64))):
+        leg = _pfrag(1 + k, _box_points([x, y, 0.0], [x + 0.06, y + 0.06, 0.70]), range(10), [0, 1, 0],
+                     [230, 230, 230], t0=0.5)
+        leg.descriptions = [("a white thin object about 0.7 m tall", 0.5, 1.5)]
+        legs.append(leg)
+    # a bin standing under the table, 0.2 m below the top: not a leg
+    bin_ = _pfrag(5, _box_points([0.5, 0.3, 0.0], [0.62, 0.42, 0.5]), range(10), [0, 0, 1], [40, 40, 200])
+    frags = [top, *legs, bin_]
+    assert len(reconcile(frags)) == 6  # without the floor: no support merge (colours differ)
+    out = reconcile(frags, up_world=Z_UP, floor_height_m=0.0)
+    assert sorted(len(o.fragment_ids) for o in out) == [1, 5]
+    table = next(o for o in out if len(o.fragment_ids) == 5)
+    assert table.description == "a red flat object about 1.2 m long"  # the top, not the latest leg
+    assert len(table.history) == 5
+    assert abs(table.bbox_min_xyz[2]) < 1e-9 and abs(table.bbox_max_xyz[2] - 0.75) <= 0.02  # 2 cm voxels
+    # its feature leans to the top's (it has the most surface)
+    assert table.feature @ np.array([1.0, 0, 0]) > table.feature @ np.array([0, 1.0, 0])
+    # a leg standing beside a shelf board at its height is not held up by it
+    board = _pfrag(6, _box_points([1.3, 0, 0.40], [1.9, 0.3, 0.42]), range(10), [0, 0, 1], [90, 60, 30])
+    lone = _pfrag(7, _box_points([1.26, 0.1, 0.0], [1.3, 0.14, 0.60]), range(10), [0, 1, 0], [230, 230, 230])
+    assert len(reconcile([board, lone], up_world=Z_UP, floor_height_m=0.0)) == 2
+
+
+def test_object_seen_again_later_takes_its_latest_description():
+    a = _frag(0, [1, 1, 0.4], [0.5, 0.5, 0.9], [0, 1, 2], [1, 0, 0], 0.0)
+    b = _frag(1, [1.05, 1.0, 0.42], [0.5, 0.5, 0.9], [50, 51], [0.95, 0.1, 0], 30.0)
+    a.points_xyz = np.zeros((500, 3))  # the earlier look saw more surface
+    out = reconcile([a, b])
+    assert len(out) == 1 and out[0].description == "desc 1"

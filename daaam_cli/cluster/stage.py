@@ -165,7 +165,8 @@ def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             history = [DescriptionEntry(h["description"], h["start_s"], h["end_s"]) for h in o["history"]]
             pos = np.asarray(o["position_xyz"])
             objects.append(ObjectNode(
-                id=int(o["id"]), description=history[-1].description if history else "an object",
+                id=int(o["id"]),
+                description=o.get("description") or (history[-1].description if history else "an object"),
                 position_xyz=pos, bbox_min_xyz=np.asarray(o["bbox_min_xyz"]),
                 bbox_max_xyz=np.asarray(o["bbox_max_xyz"]), first_seen_s=float(o["first_seen_s"]),
                 last_seen_s=float(o["last_seen_s"]),

@@ -162,7 +162,9 @@ class SceneGraph:
                 position = placements[-1].position_xyz
             if traj:
                 position = np.asarray(traj[-1][1:4])
-            description = history[-1].description if history else o.description
+            # the current description, unless ``t_s`` cuts the history (then the latest before it)
+            description = o.description if len(history) == len(o.history) else (
+                history[-1].description if history else o.description)
             objects.append(ObjectNode(
                 id=o.id, description=description, position_xyz=np.asarray(position),
                 bbox_min_xyz=o.bbox_min_xyz, bbox_max_xyz=o.bbox_max_xyz, first_seen_s=o.first_seen_s,

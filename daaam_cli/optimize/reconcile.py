@@ -24,7 +24,12 @@ fragment each.
 Merging is agglomerative, best pair first, and the cannot-link constraint is checked on
 whole groups, so a chain of pairwise merges never joins two co-visible fragments. A
 merged object keeps every fragment's description with its time interval (the history),
-the union of the observation timelines, and the trajectory of dynamic fragments.
+the union of the observation timelines, and the trajectory of dynamic fragments; its centre
+and feature are the fragments' weighted by surface (points), its current description the
+latest of its largest recent fragment.
+
+With the floor known, a *support* merge also joins legs to what they hold up (see
+:func:`support_parents`).
 """
 
 from __future__ import annotations
@@ -69,6 +74,11 @@ class ReconcileParams:
     min_merge_distance_m: float = field(default=0.25, metadata=doc("... or closer than this, metres ..."))
     min_box_iou: float = field(default=0.25, metadata=doc("... or their 3D boxes overlap at least this IoU."))
     max_size_ratio: float = field(default=2.5, metadata=doc("Sizes must agree within this ratio."))
+    main_window_s: float = field(default=10.0, metadata=doc(
+        "A merged object's current description is the latest description of its largest "
+        "fragment (most surface points) among those seen within this many seconds of the "
+        "object's last sighting: the table top rather than one of its legs, and the latest look "
+        "of an object seen again later, seconds."))
     part_attach_distance_m: float = field(default=0.04, metadata=doc(
         "Part-of merge: a point is attached when a point of the larger fragment is this close, metres."))
     part_min_attached_fraction: float = field(default=0.8, metadata=doc(
@@ -80,6 +90,19 @@ class ReconcileParams:
     part_max_chroma_diff: float = field(default=0.03, metadata=doc(
         "Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b))."))
     part_min_cosine: float = field(default=0.8, metadata=doc("Part-of merge: minimum feature cosine."))
+    support_merge: bool = field(default=True, metadata=doc(
+        "Support merge: a slender fragment standing on the floor whose top is attached to the "
+        "underside of a wider fragment above it is a leg of that fragment (table and chair legs, "
+        "a lamp's stand), whatever its colour or description. Needs the floor (from the map)."))
+    leg_max_width_m: float = field(default=0.2, metadata=doc(
+        "Support merge: largest horizontal side of a leg (2-98 % of its points), metres."))
+    leg_min_aspect: float = field(default=1.5, metadata=doc(
+        "Support merge: a leg is at least this many times taller than wide."))
+    leg_floor_contact_m: float = field(default=0.06, metadata=doc(
+        "Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres."))
+    leg_attach_m: float = field(default=0.05, metadata=doc(
+        "Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent "
+        "is this close; at least half of them must, metres."))
 
 
 @dataclass
@@ -96,6 +119,7 @@ class MergedObject:
     num_observations: int
     dynamic: bool
     trajectory: list[tuple[float, float, float, float]]
+    description: str = ""  # the current description: the latest of the main fragment (see reconcile)
 
 
 def box_iou_3d(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> float:
@@ -136,6 +160,11 @@ def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams) -> flo
     if dist > reach and iou < p.min_box_iou:
         return None
     return cos + iou - dist / reach * 0.1
+
+
+def _surface(f: FragmentRecord) -> int:
+    """Surface size of a fragment: its voxel points (≥ 1; fragments without points count 1)."""
+    return max(0 if f.points_xyz is None else len(f.points_xyz), 1)
 
 
 def _cosine(a: np.ndarray, b: np.ndarray) -> float:
@@ -192,8 +221,65 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams) -> dict
     return parents
 
 
-def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None) -> list[MergedObject]:
-    """Group fragments into objects (see the module docstring)."""
+def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
+                    p: ReconcileParams) -> dict[int, int]:
+    """Index of each leg's parent (the support merge, see :class:`ReconcileParams`); absent when
+    none. A leg stands on the floor, is slender (``leg_max_width_m``, ``leg_min_aspect``), and at
+    least half of its top 5 cm lie within ``leg_attach_m`` of a static fragment that is at least
+    twice as wide and lies mostly above it (its median height above the leg's top minus
+    ``leg_attach_m``); the parent
+    may hold the upper part of the legs itself."""
+    from scipy.spatial import cKDTree
+
+    if not p.support_merge or not np.isfinite(floor_height_m):
+        return {}
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / max(np.linalg.norm(up), 1e-12)
+    ax = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    ax /= np.linalg.norm(ax)
+    plane = np.stack([ax, np.cross(up, ax)])
+    usable = [k for k, f in enumerate(fragments)
+              if not f.dynamic and f.points_xyz is not None and len(f.points_xyz) >= 10]
+    geo: dict[int, tuple[np.ndarray, np.ndarray, float, float, float, float]] = {}
+    for k in usable:
+        pts = np.asarray(fragments[k].points_xyz, dtype=np.float64)
+        h = pts @ up - floor_height_m
+        ab = pts @ plane.T
+        lo, hi = np.percentile(ab, [2.0, 98.0], axis=0)
+        h2, h50, h98 = np.percentile(h, [2.0, 50.0, 98.0])
+        geo[k] = (pts, h, float(np.max(hi - lo)), float(h2), float(h50), float(h98))
+    trees: dict[int, Any] = {}
+    parents: dict[int, int] = {}
+    for a in usable:
+        pts_a, h_a, width_a, bottom_a, _, top_a = geo[a]
+        if bottom_a > p.leg_floor_contact_m or width_a > p.leg_max_width_m:
+            continue
+        if top_a - bottom_a < p.leg_min_aspect * max(width_a, 1e-3):
+            continue
+        tip = pts_a[h_a >= top_a - 0.05]
+        best: tuple[float, int, int] | None = None
+        for b in usable:
+            if b == a:
+                continue
+            pts_b, _, width_b, _, median_b, _ = geo[b]
+            # wider, and mostly at or above the leg's top (a thin top's median is its underside)
+            if width_b < 2.0 * width_a or median_b <= top_a - p.leg_attach_m:
+                continue
+            if b not in trees:
+                trees[b] = cKDTree(geo[b][0])
+            d, _ = trees[b].query(tip, distance_upper_bound=p.leg_attach_m)
+            attached = float(np.isfinite(d).mean())
+            if attached >= 0.5 and (best is None or (attached, len(pts_b)) > best[:2]):
+                best = (attached, len(pts_b), b)
+        if best is not None:
+            parents[a] = best[2]
+    return parents
+
+
+def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None,
+              up_world: np.ndarray | None = None, floor_height_m: float | None = None) -> list[MergedObject]:
+    """Group fragments into objects (see the module docstring). ``up_world`` and
+    ``floor_height_m`` (the map's floor) enable the support merge."""
     from scipy.spatial import cKDTree
 
     p = params or ReconcileParams()
@@ -214,7 +300,11 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             x = parent[x]
         return x
 
-    for a, b in sorted(part_of_parents(fragments, p).items()):  # part-of: co-visibility allowed
+    joins = part_of_parents(fragments, p)
+    if up_world is not None and floor_height_m is not None:
+        for a, b in support_parents(fragments, up_world, floor_height_m, p).items():
+            joins.setdefault(a, b)
+    for a, b in sorted(joins.items()):  # part-of: co-visibility allowed
         ra, rb = find(a), find(b)
         if ra != rb:
             parent[ra] = rb
@@ -243,14 +333,22 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     objects = []
     for root in sorted(members, key=lambda r: min(fragments[k].first_seen_s for k in members[r])):
         group = [fragments[k] for k in sorted(members[root], key=lambda k: fragments[k].first_seen_s)]
-        weights = np.array([max(g.num_observations, 1) for g in group], dtype=np.float64)
+        # centre and feature are surface-weighted (points): a table top outweighs its legs
+        weights = np.array([_surface(g) for g in group], dtype=np.float64)
         centroid = (np.stack([g.centroid_xyz for g in group]) * weights[:, None]).sum(0) / weights.sum()
-        feats = [g.feature for g in group if g.feature is not None]
+        with_feature = [g for g in group if g.feature is not None]
         feature = None
-        if feats:
-            feature = (np.stack(feats) * weights[: len(feats), None]).sum(0)
+        if with_feature:
+            fw = np.array([_surface(g) for g in with_feature], dtype=np.float64)
+            feature = (np.stack([g.feature for g in with_feature]) * fw[:, None]).sum(0)
             feature = feature / max(np.linalg.norm(feature), 1e-12)
         history = sorted((d for g in group for d in g.descriptions), key=lambda d: (d[1], d[2]))
+        last_seen = max(g.last_seen_s for g in group)
+        described = [g for g in group if g.descriptions] or group
+        recent = [g for g in described if g.last_seen_s >= last_seen - p.main_window_s] or described
+        main = max(recent, key=lambda g: (_surface(g), g.num_observations))
+        main_desc = max(main.descriptions, key=lambda d: (d[1], d[2]))[0] if main.descriptions else (
+            history[-1][0] if history else "")
         objects.append(MergedObject(
             fragment_ids=[g.fragment_id for g in group],
             centroid_xyz=centroid,
@@ -264,5 +362,6 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             num_observations=int(sum(g.num_observations for g in group)),
             dynamic=any(g.dynamic for g in group),
             trajectory=sorted(row for g in group for row in g.trajectory),
+            description=main_desc,
         ))
     return objects

@@ -134,7 +134,11 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows,
                 points_xyz=ds.fragment_points(frags, k),
                 points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3)))
-        merged = reconcile(records, oc.reconcile)
+        places_extra = read_header(run / layout.MAP_PLACES).extra
+        up = places_extra.get("up_world")
+        floor_h = places_extra.get("floor_height_m")
+        merged = reconcile(records, oc.reconcile, None if up is None else np.asarray(up, dtype=np.float64),
+                           None if floor_h is None else float(floor_h))
         gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
         t_rec = time.perf_counter()
         objects = [{
@@ -143,6 +147,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             "position_xyz": o.centroid_xyz.tolist(),
             "bbox_min_xyz": o.bbox_min_xyz.tolist(),
             "bbox_max_xyz": o.bbox_max_xyz.tolist(),
+            "description": o.description,
             "history": [{"description": t, "start_s": s, "end_s": e} for t, s, e in o.history],
             "observation_timeline": [[s, e] for s, e in o.timeline],
             "first_seen_s": o.first_seen_s,

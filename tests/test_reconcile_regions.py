@@ -185,3 +185,25 @@ def test_object_seen_again_later_takes_its_latest_description():
     a.points_xyz = np.zeros((500, 3))  # the earlier look saw more surface
     out = reconcile([a, b])
     assert len(out) == 1 and out[0].description == "desc 1"
+
+
+def test_small_region_joins_the_neighbour_it_resembles_not_the_first_found():
+    from daaam_cli.cluster.regions import edge_weights
+    from daaam_cli.cluster.stage import absorb_small_regions
+
+    # region 0 (gray office) — place 2 (beige, a small room) — region 1 (beige living room),
+    # one edge to each side
+    mapping = {0: 0, 1: 0, 2: 2, 3: 1, 4: 1}
+    edges = [(0, 1), (1, 2), (2, 3), (3, 4)]
+    area = {0: 4.0, 1: 4.0, 2: 1.0, 3: 4.0, 4: 4.0}
+    gray, beige = [1.0, 0.0], [0.0, 1.0]
+    feats = np.array([gray, gray, beige, beige, beige])
+    w = edge_weights([0, 1, 2, 3, 4], feats, edges)
+    assert w[(1, 2)] == 0.05 and w[(2, 3)] == 1.0
+    out = absorb_small_regions(mapping, edges, area, 2.0, weights=w)
+    assert out[2] == out[3] != out[1]
+    # unweighted, a tie: the lower region id, deterministically
+    out = absorb_small_regions(mapping, edges, area, 2.0)
+    assert out[2] == out[1]
+    # large enough: stays a region of its own
+    assert len(set(absorb_small_regions(mapping, edges, area, 0.5, weights=w).values())) == 3

@@ -24,8 +24,10 @@ class ClusterConfig:
         "Join places the agent moved between directly (the trajectory proves they are connected)."))
     trajectory_edge_max_m: float = field(default=3.0, metadata=doc(
         "Longest place-to-place step accepted from the trajectory, metres."))
-    min_region_area_m2: float = field(default=6.0, metadata=doc(
-        "Regions whose places cover less floor than this join the neighbour they share most edges with, m²."))
+    min_region_area_m2: float = field(default=4.0, metadata=doc(
+        "Regions whose places cover less floor than this join the neighbour they are most strongly "
+        "tied to (summed edge similarity), m². About a 2 m x 2 m room: places cover only the floor "
+        "that was seen, so a briefly visited bedroom covers 5 m² of its 19 m² (6 m² merged it away)."))
     visit_min_duration_s: float = field(default=2.0, metadata=doc(
         "Shorter stays in a region (e.g. driving along a border) merge into the surrounding visit, seconds."))
     summary_max_objects: int = field(default=20, metadata=doc(

@@ -32,29 +32,36 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(n, 1e-12)
 
 
-def place_regions(place_ids: list[int], place_xyz: np.ndarray, place_features: np.ndarray | None,
-                  edges: list[tuple[int, int]], resolution: float = 1.0, min_weight: float = 0.05,
-                  seed: int = 0, method: str = "louvain", temperature: float = 0.05) -> tuple[dict[int, int], float]:
-    """Cluster the places graph; returns place id → region id (0..R-1) and the modularity.
-
-    Edge weight ``w = max(min_weight, exp(-(1 - cos) / temperature))``: a function of the
-    cosine distance of the two places' features that is 1 for identical descriptions and
-    falls off quickly for different ones (sentence embeddings of related phrases rarely have
-    cosine below 0.7, so the plain similarity separates little).
-    """
-    import networkx as nx
-
-    graph = nx.Graph()
-    graph.add_nodes_from(place_ids)
+def edge_weights(place_ids: list[int], place_features: np.ndarray | None, edges: list[tuple[int, int]],
+                 min_weight: float = 0.05, temperature: float = 0.05) -> dict[tuple[int, int], float]:
+    """Similarity weight of each places-graph edge between known places:
+    ``w = max(min_weight, exp(-(1 - cos) / temperature))`` of the two places' features (1 without
+    features). Sentence embeddings of related phrases rarely have cosine below 0.7, so the plain
+    similarity separates little; this is 1 for identical descriptions and falls off quickly."""
     index = {pid: k for k, pid in enumerate(place_ids)}
     feats = None if place_features is None or len(place_features) == 0 else _unit(place_features)
+    out: dict[tuple[int, int], float] = {}
     for a, b in edges:
-        if a not in index or b not in index:
+        if a not in index or b not in index or a == b:
             continue
         w = 1.0
         if feats is not None:
             dist = 1.0 - float(feats[index[a]] @ feats[index[b]])
             w = float(np.clip(np.exp(-dist / max(temperature, 1e-6)), min_weight, 1.0))
+        out[(min(a, b), max(a, b))] = w
+    return out
+
+
+def place_regions(place_ids: list[int], place_xyz: np.ndarray, place_features: np.ndarray | None,
+                  edges: list[tuple[int, int]], resolution: float = 1.0, min_weight: float = 0.05,
+                  seed: int = 0, method: str = "louvain", temperature: float = 0.05) -> tuple[dict[int, int], float]:
+    """Cluster the places graph (edges weighted by :func:`edge_weights`); returns place id →
+    region id (0..R-1) and the modularity."""
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(place_ids)
+    for (a, b), w in edge_weights(place_ids, place_features, edges, min_weight, temperature).items():
         graph.add_edge(a, b, weight=w)
     if graph.number_of_nodes() == 0:
         return {}, 0.0

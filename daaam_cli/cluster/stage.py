@@ -45,10 +45,14 @@ def heading_yaw(T_world_cam: np.ndarray, up_world: np.ndarray) -> float:
 
 def absorb_small_regions(mapping: dict[int, int], edges: list[tuple[int, int]], area_m2: dict[int, float],
                          min_area_m2: float, position_xyz: dict[int, np.ndarray] | None = None,
-                         max_jump_m: float = 2.0) -> dict[int, int]:
-    """Regions smaller than ``min_area_m2`` join the neighbour they share most edges with
-    (smallest first); one with no edges to another region joins the region of the nearest
-    place within ``max_jump_m``. Ids are then renumbered in order of their smallest place id."""
+                         max_jump_m: float = 2.0,
+                         weights: dict[tuple[int, int], float] | None = None) -> dict[int, int]:
+    """Regions smaller than ``min_area_m2`` join the neighbour they are most strongly tied to
+    (smallest first): the largest sum of edge ``weights`` (keyed by sorted place pairs; 1 per
+    edge without them), so a small room joins the neighbour whose floor looks like its own rather
+    than the one it happens to share a door with; one with no edges to another region joins the
+    region of the nearest place within ``max_jump_m``. Ids are then renumbered in order of their
+    smallest place id."""
     from collections import Counter
 
     mapping = dict(mapping)
@@ -58,9 +62,13 @@ def absorb_small_regions(mapping: dict[int, int], edges: list[tuple[int, int]], 
             sizes[r] = sizes.get(r, 0.0) + area_m2.get(p, 0.0)
         merged = False
         for r in sorted((r for r in sizes if sizes[r] < min_area_m2), key=lambda r: sizes[r]):
-            neighbours = Counter(mapping[b] if mapping[a] == r else mapping[a] for a, b in edges
-                                 if a in mapping and b in mapping and (mapping[a] == r) != (mapping[b] == r))
-            target = neighbours.most_common(1)[0][0] if neighbours else None
+            neighbours: Counter[int] = Counter()
+            for a, b in edges:
+                if a in mapping and b in mapping and (mapping[a] == r) != (mapping[b] == r):
+                    other = mapping[b] if mapping[a] == r else mapping[a]
+                    neighbours[other] += 1.0 if weights is None else weights.get((min(a, b), max(a, b)), 1.0)
+            # strongest tie; equal ties go to the lower region id (deterministic)
+            target = min(neighbours, key=lambda q: (-neighbours[q], q)) if neighbours else None
             if target is None and position_xyz:
                 own = [p for p, reg in mapping.items() if reg == r]
                 others = [p for p, reg in mapping.items() if reg != r]
@@ -108,6 +116,7 @@ def summarise_region(descriptions: list[str], cfg: Any) -> tuple[str, str]:
 def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     from daaam_cli.artifacts import map_tables as mt
     from daaam_cli.cluster.regions import (
+        edge_weights,
         farthest_point_sampling,
         nearest_index,
         place_regions,
@@ -151,8 +160,9 @@ def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         mapping, modularity = place_regions(place_ids, floor_xyz, feats, edges, cc.resolution, cc.min_edge_weight,
                                             cfg.runtime.seed, cc.method, cc.weight_temperature)
         area = {pid: float(np.prod(size_m[k])) for k, pid in enumerate(place_ids)}
+        weights = edge_weights(place_ids, feats, edges, cc.min_edge_weight, cc.weight_temperature)
         mapping = absorb_small_regions(mapping, edges, area, cc.min_region_area_m2,
-                                       {pid: floor_xyz[k] for k, pid in enumerate(place_ids)})
+                                       {pid: floor_xyz[k] for k, pid in enumerate(place_ids)}, weights=weights)
 
         agent = [AgentPose(float(t), T[:3, 3].copy(), heading_yaw(T, up)) for t, T in zip(agent_t, agent_T,
                                                                                         strict=True)]

@@ -154,3 +154,39 @@ def test_fastsam_segments_a_real_frame(box_frames):
     seg = make_segmenter(SegmenterConfig(name="fastsam", weights_path=weights))
     segs = seg.segment(box_frames[0])
     assert segs and all(s.mask.shape == box_frames[0].depth_m.shape for s in segs)
+
+
+def _wall_scene():
+    from render_helpers import Box, TinyScene
+
+    return TinyScene([
+        Box((3.025, 0.0, 1.3), (0.05, 8.0, 2.6), (205, 200, 185), 9),  # the wall, front face x = 3.0
+        Box((2.5, 0.4, 1.0), (0.6, 0.8, 2.0), (120, 60, 40), 3),  # tall cabinets on either side of
+        Box((2.5, 1.7, 1.0), (0.6, 1.0, 2.0), (60, 60, 120), 4),  # a 0.4 m strip of wall
+        Box((2.85, 1.0, 1.0), (0.2, 0.2, 0.2), (220, 200, 30), 2),  # a box 0.25 m in front of it
+    ], walls=False)
+
+
+def test_geometric_remembers_walls_and_drops_a_narrow_strip_of_one():
+    scene = _wall_scene()
+    wide = scene.render(look_at(np.array([0.2, -2.0, 1.4]), np.array([3.0, -1.0, 1.2])), index=0)
+    close = scene.render(look_at(np.array([1.5, 1.0, 1.2]), np.array([3.0, 1.0, 1.0])), index=1)
+    strip = close.extras["instance_ids"] == 9
+
+    def strip_covered(seg) -> float:
+        cov = np.zeros_like(strip)
+        for s in seg.segment(close):
+            cov |= s.mask
+        return cov[strip].mean()
+
+    fresh = make_segmenter(SegmenterConfig(), up_world=(0.0, 0.0, 1.0))
+    assert strip.mean() > 0.05 and strip_covered(fresh) > 0.5  # alone, the strip looks like an object
+    seg = make_segmenter(SegmenterConfig(), up_world=(0.0, 0.0, 1.0))
+    seg.segment(wide)  # the same wall seen wide: background, remembered
+    assert strip_covered(seg) < 0.1
+    segs = seg.segment(close)
+    box = close.extras["instance_ids"] == 2
+    assert max(_iou(s.mask, box) for s in segs) >= 0.6  # the box in front of the wall stays
+    off = make_segmenter(SegmenterConfig(wall_plane_tol_m=0.0), up_world=(0.0, 0.0, 1.0))
+    off.segment(wide)
+    assert strip_covered(off) > 0.5

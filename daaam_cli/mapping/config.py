@@ -57,6 +57,13 @@ class SegmenterConfig:
         "geometric: a vertical plane reaching this high above the floor is a wall (background); "
         "1.0 m suffices when it leaves the top of the image. Lower vertical planes (cabinet fronts, "
         "sofa backs) stay objects."))
+    wall_plane_tol_m: float = field(default=0.03, metadata=doc(
+        "geometric: a narrow vertical plane within this of the plane of a wall seen earlier (same "
+        "facing, within wall_extend_m of its extent) is a piece of that wall: background, metres. "
+        "0 disables."))
+    wall_extend_m: float = field(default=1.0, metadata=doc(
+        "geometric: how far beyond a remembered wall's seen extent its plane still counts, metres "
+        "(the wall above a door continues the wall beside it)."))
     floor_height_tol_m: float = field(default=0.2, metadata=doc(
         "geometric: a horizontal plane within this height of the lowest one seen is floor (background)."))
     support_min_area_m2: float = field(default=0.25, metadata=doc(

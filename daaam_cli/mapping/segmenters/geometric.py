@@ -9,7 +9,10 @@ normals and planes at half of that):
    lowest such plane seen so far), the ceiling (facing down, above the camera) and walls
    (vertical, wider than ``wall_min_width_m``, or at least 0.8 m wide and reaching
    ``wall_min_height_m`` above the floor). Lower vertical planes such as cabinet fronts stay
-   objects. The up direction comes from the caller or is estimated online (camera up
+   objects. Walls are remembered in the world frame (plane and extent): later, a narrow
+   vertical plane in a known wall's plane, or a segment whose points lie almost all in it (the
+   strip of wall beside a door or between two cabinets, too small to be found as a plane), is
+   background too. The up direction comes from the caller or is estimated online (camera up
    vectors, refined by the normals of the dominant horizontal planes), so no axis
    convention of the world is assumed. Large horizontal foreground planes (table tops,
    counters; remembered in the world frame, so a table seen at the border still counts) are
@@ -22,7 +25,7 @@ normals and planes at half of that):
    valid depth.
 
 The segmenter keeps a little state across frames (up direction, floor height, support
-surfaces), so call it in frame order; it is deterministic for a given sequence.
+surfaces, walls), so call it in frame order; it is deterministic for a given sequence.
 """
 
 from __future__ import annotations
@@ -107,6 +110,7 @@ class GeometricSegmenter:
         self._plane_up_sum = np.zeros(3)
         self._floor_height_w: float | None = None
         self._supports: list[dict[str, Any]] = []  # large horizontal surfaces seen: height, footprint
+        self._walls: list[dict[str, Any]] = []  # walls seen: world normal, offset, extent along the wall
         self.last_debug: dict[str, np.ndarray] = {}
 
     @property
@@ -167,6 +171,7 @@ class GeometricSegmenter:
         crease = _resize_nearest(self._creases(coarse, nrm, nvalid), w, h)
         boundary = self._boundaries(frame.rgb, fine, fg, support, below, crease)
         labels = self._components(fg, boundary, depth_f)
+        labels = self._drop_wall_pieces(labels, fine, R_wc, t_wc)
         segs = self._segments(labels, H, W, valid_f)
         self.last_debug = {"background": background, "support": support, "boundary": boundary,
                            "labels": labels}
@@ -322,12 +327,78 @@ class GeometricSegmenter:
                 else:
                     tall = touches_top and top_w >= cam_height_w - 0.2
                 # narrow tall planes are the faces of tall objects (a person, a shelf's side), not walls
+                rp_w = rp @ R_wc.T + t_wc
                 if width >= c.wall_min_width_m or (tall and width >= _WALL_NARROWEST_M):
                     kind = "background"
+                    self._remember_wall(R_wc @ n, rp_w)
+                elif self._on_known_wall(R_wc @ n, rp_w):
+                    kind = "background"  # a narrow piece of a wall seen whole before (above a door, beside a shelf)
             if kind is not None:
                 plane_id.ravel()[region] = i
                 is_support[i] = kind == "support"
         return plane_id, is_support
+
+    def _drop_wall_pieces(self, labels: np.ndarray, pts: _Points, R_wc: np.ndarray, t_wc: np.ndarray) -> np.ndarray:
+        """Labels whose points lie almost all (90 %) in a remembered wall's plane are background:
+        wall pieces too small to be found as planes of their own (a strip beside a door, the
+        wall above it)."""
+        c = self.config
+        n = int(labels.max())
+        if n == 0 or not self._walls or c.wall_plane_tol_m <= 0:
+            return labels
+        flat = labels.ravel()
+        idx = np.flatnonzero(flat)
+        if idx.size > 20000:  # an even sample is enough for a 90 % test
+            idx = idx[:: -(-idx.size // 20000)]
+        P = np.stack([pts.X.ravel()[idx], pts.Y.ravel()[idx], pts.Z.ravel()[idx]], axis=1).astype(np.float64)
+        Pw = P @ R_wc.T + t_wc
+        lab = flat[idx]
+        on_wall = np.zeros(idx.size, bool)
+        up = self.up_world
+        assert up is not None
+        for wall in self._walls:
+            along = Pw @ _unit(np.cross(up, wall["n"]))
+            on_wall |= ((np.abs(Pw @ wall["n"] - wall["d"]) < c.wall_plane_tol_m)
+                        & (along > wall["lo"] - c.wall_extend_m) & (along < wall["hi"] + c.wall_extend_m))
+        total = np.bincount(lab, minlength=n + 1)
+        hit = np.bincount(lab, weights=on_wall, minlength=n + 1)
+        drop = np.flatnonzero((total > 0) & (hit >= 0.9 * total))
+        drop = drop[drop > 0]
+        if drop.size == 0:
+            return labels
+        out = labels.copy()
+        out[np.isin(out, drop)] = 0
+        return out
+
+    def _wall_frame(self, normal_w: np.ndarray, points_w: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+        """(horizontal unit normal, offset n·p, extent along the wall lo, hi) of a vertical plane."""
+        up = self.up_world
+        assert up is not None
+        n = _unit(normal_w - (normal_w @ up) * up)
+        if n[int(np.argmax(np.abs(n)))] < 0:  # one sign per plane, whichever way the fit faced
+            n = -n
+        along = points_w @ _unit(np.cross(up, n))
+        return n, float(np.median(points_w @ n)), float(np.percentile(along, 1)), float(np.percentile(along, 99))
+
+    def _remember_wall(self, normal_w: np.ndarray, points_w: np.ndarray) -> None:
+        n, d, lo, hi = self._wall_frame(normal_w, points_w)
+        for wall in self._walls:
+            if wall["n"] @ n > math.cos(math.radians(5.0)) and abs(wall["d"] - d) < self.config.wall_plane_tol_m:
+                wall["lo"], wall["hi"] = min(wall["lo"], lo), max(wall["hi"], hi)
+                return
+        self._walls.append({"n": n, "d": d, "lo": lo, "hi": hi})
+
+    def _on_known_wall(self, normal_w: np.ndarray, points_w: np.ndarray) -> bool:
+        """Whether a vertical plane lies in a wall remembered earlier: facing the same way,
+        within ``wall_plane_tol_m`` of its plane and within ``wall_extend_m`` of its extent."""
+        if not self._walls or self.config.wall_plane_tol_m <= 0:
+            return False
+        n, d, lo, hi = self._wall_frame(normal_w, points_w)
+        for wall in self._walls:
+            if wall["n"] @ n > math.cos(math.radians(10.0)) and abs(wall["d"] - d) < self.config.wall_plane_tol_m:
+                if lo < wall["hi"] + self.config.wall_extend_m and hi > wall["lo"] - self.config.wall_extend_m:
+                    return True
+        return False
 
     def _is_support(self, points_w: np.ndarray, height_w: float, large: bool) -> bool:
         """Whether a horizontal region is a support surface; remembers large ones in the world frame.

@@ -348,18 +348,20 @@ class GeometricSegmenter:
             return labels
         flat = labels.ravel()
         idx = np.flatnonzero(flat)
-        if idx.size > 20000:  # an even sample is enough for a 90 % test
-            idx = idx[:: -(-idx.size // 20000)]
+        if idx.size > 6000:  # an even sample is enough for a 90 % test
+            idx = idx[:: -(-idx.size // 6000)]
         P = np.stack([pts.X.ravel()[idx], pts.Y.ravel()[idx], pts.Z.ravel()[idx]], axis=1).astype(np.float64)
         Pw = P @ R_wc.T + t_wc
         lab = flat[idx]
-        on_wall = np.zeros(idx.size, bool)
         up = self.up_world
         assert up is not None
-        for wall in self._walls:
-            along = Pw @ _unit(np.cross(up, wall["n"]))
-            on_wall |= ((np.abs(Pw @ wall["n"] - wall["d"]) < c.wall_plane_tol_m)
-                        & (along > wall["lo"] - c.wall_extend_m) & (along < wall["hi"] + c.wall_extend_m))
+        normals = np.stack([w["n"] for w in self._walls])  # (W, 3)
+        alongs = np.cross(up, normals)
+        offset = Pw @ normals.T - np.array([w["d"] for w in self._walls])  # (n, W)
+        along = Pw @ alongs.T
+        lo = np.array([w["lo"] for w in self._walls]) - c.wall_extend_m
+        hi = np.array([w["hi"] for w in self._walls]) + c.wall_extend_m
+        on_wall = ((np.abs(offset) < c.wall_plane_tol_m) & (along > lo) & (along < hi)).any(axis=1)
         total = np.bincount(lab, minlength=n + 1)
         hit = np.bincount(lab, weights=on_wall, minlength=n + 1)
         drop = np.flatnonzero((total > 0) & (hit >= 0.9 * total))

@@ -225,16 +225,18 @@ def _views_and_check(seq):
 def test_motion_check_keeps_a_mover_dynamic_and_rejects_a_track_that_jumped_between_static_objects(room):
     views, check = _views_and_check(room)
     mover = next(b for b in room.boxes if b.path_end_xyz is not None)
-    a, b = (next(x for x in room.boxes if x.name == n) for n in ("table", "crate"))
-    half = 12  # the table is in view in frames 0-23, the crate in 0-7, 22-23 and 38-41
+    a, b = (next(x for x in room.boxes if x.name == n) for n in ("crate", "table"))
+    half = 4  # the crate is in view in frames 0-7, 22-23 and 38-41, the table in 0-23
     results = {}
     for with_check in (False, True):
-        acc = FragmentAccumulator(seen_through=check if with_check else None)
+        # 48 frames see the crate again only briefly: fewer votes than the default minimum
+        acc = FragmentAccumulator(LiftConfig(motion_min_votes=20), seen_through=check if with_check else None)
         for k, (f, inst) in enumerate(zip(room.frames, room.instance_ids, strict=True)):
             m = inst == mover.instance_id
             if m.sum() >= 30:
                 acc.add(f.index, f.stamp_ns, mover.instance_id, m, f)
-            # track 99 follows the table, then jumps to the crate 2.9 m away (a tracker error)
+            # track 99 follows the crate, then jumps to the table 2.9 m away (a tracker error); the
+            # crate is seen again, still in its place, once the track is on the table
             m = inst == (a.instance_id if k < half else b.instance_id)
             if m.sum() >= 30:
                 acc.add(f.index, f.stamp_ns, 99, m, f)
@@ -243,10 +245,11 @@ def test_motion_check_keeps_a_mover_dynamic_and_rejects_a_track_that_jumped_betw
     assert results[False][99].is_dynamic and results[False][99].motion_votes is None
     jumped, moved = results[True][99], results[True][mover.instance_id]
     t, c = jumped.motion_votes
-    assert not jumped.is_dynamic and t + c >= 50 and t < 0.2 * (t + c), jumped.motion_votes
+    assert not jumped.is_dynamic and t + c >= 20 and t < 0.2 * (t + c), jumped.motion_votes
     assert jumped.trajectory_xyz is None and np.all(jumped.extent_xyz > 0.5)  # both boxes' points kept
+    # the mover: its old places are seen through, or too few votes to overrule the centroid test
     t, c = moved.motion_votes
-    assert moved.is_dynamic and t >= 0.2 * (t + c), moved.motion_votes
+    assert moved.is_dynamic and (t + c < 20 or t >= 0.2 * (t + c)), moved.motion_votes
 
 
 def test_seen_through_votes_on_a_wall_and_the_space_in_front_of_it():

@@ -62,18 +62,21 @@ class LiftConfig:
         "size as the viewpoint changes (a 1.2 m table seen from both ends: 0.9-1.1 m)."))
     motion_check: bool = field(default=True, metadata=doc(
         "Confirm a dynamic fragment by looking through the space it left: the surface points of "
-        "its earlier positions are projected into frames taken after they were last observed; "
-        "it stays dynamic unless those frames mostly still see a surface there (a long counter "
+        "its earlier positions are projected into the frames taken once it had arrived at its final "
+        "position (and after each point was last observed); it stays dynamic unless those frames "
+        "mostly still see a surface there (a long counter "
         "seen piece by piece has a travelling centroid too, but its surface never goes away)."))
     motion_min_through: float = field(default=0.2, metadata=doc(
         "Motion check: the fraction of votes that must see through the left-behind points "
-        "(7-Scenes false alarms: 0.001-0.04; a moved sim box: 0.5)."))
+        "(7-Scenes false alarms: 0.01-0.10; a moved sim box: 0.76)."))
     motion_min_votes: int = field(default=50, metadata=doc(
         "Motion check: fewer votes (the old position was not looked at again) leave the fragment "
         "dynamic."))
-    motion_margin_m: float = field(default=0.15, metadata=doc(
-        "Motion check: a return farther than this beyond a point sees through it; one within "
-        "this of it sees it still there, metres."))
+    motion_through_margin_m: float = field(default=0.1, metadata=doc(
+        "Motion check: a return farther than this beyond a left-behind point sees through it, metres."))
+    motion_consistent_margin_m: float = field(default=0.05, metadata=doc(
+        "Motion check: a return within this of a left-behind point sees it still there, metres "
+        "(tight, so the table top behind an object taken off it does not count)."))
     motion_sample_points: int = field(default=400, metadata=doc(
         "Motion check: left-behind points tested (evenly subsampled)."))
     smoothing_window: int = field(default=5, metadata=doc(
@@ -419,7 +422,7 @@ class FragmentAccumulator:
         is_dynamic = displacement > thr
         votes = None
         if is_dynamic and cfg.motion_check and self.seen_through is not None:
-            votes = self._motion_votes(state, smooth)
+            votes = self._motion_votes(state, smooth, valid_idx)
             through, consistent = votes
             if through + consistent >= cfg.motion_min_votes and through < cfg.motion_min_through * (through + consistent):
                 is_dynamic = False  # the surface it "left" is still there: a static object seen piecewise
@@ -477,8 +480,11 @@ class FragmentAccumulator:
         self._next_fragment_id += 1
         return frag
 
-    def _motion_votes(self, state: _TrackState, smooth: np.ndarray) -> tuple[int, int]:
-        """Seen-through votes on the voxels this track saw away from its final position."""
+    def _motion_votes(self, state: _TrackState, smooth: np.ndarray, valid_idx: np.ndarray) -> tuple[int, int]:
+        """Seen-through votes on the voxels this track saw away from its final position, from
+        the frames taken once the object had arrived there (closer to its final than to its first
+        position): if it really moved, its old place is empty by then; a static object seen piece
+        by piece is still there. Frames before that may show an object that moves only later."""
         cfg = self.config
         store = state.store
         assert store is not None and self.seen_through is not None
@@ -488,5 +494,10 @@ class FragmentAccumulator:
             return 0, 0
         if left.size > cfg.motion_sample_points:
             left = left[np.linspace(0, left.size - 1, cfg.motion_sample_points).astype(np.int64)]
-        last_seen = np.asarray(state.stamp_ns, dtype=np.int64)[store.last_obs[left]]
+        stamps = np.asarray(state.stamp_ns, dtype=np.int64)
+        # "arrived": the first observation closer to the final position than to the first one
+        past_half = np.flatnonzero(np.linalg.norm(smooth - smooth[-1], axis=1)
+                                   < np.linalg.norm(smooth - smooth[0], axis=1))
+        arrived_ns = int(stamps[valid_idx[past_half[0]]]) if past_half.size else int(stamps[-1])
+        last_seen = np.maximum(stamps[store.last_obs[left]], arrived_ns)
         return self.seen_through(pts[left], last_seen)

@@ -214,7 +214,8 @@ class MapStep:
 
     def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:
         lc = self.cfg.lift
-        return seen_through_votes(self._views, points_xyz, last_seen_ns, lc.motion_margin_m)
+        return seen_through_votes(self._views, points_xyz, last_seen_ns, lc.motion_through_margin_m,
+                                  lc.motion_consistent_margin_m)
 
     def _place_visibility(self, places: PlacesResult) -> dict[int, tuple[int, int, int]]:
         """First/last stamp at which each place's floor point was in view and not occluded."""

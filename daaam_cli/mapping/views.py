@@ -66,10 +66,13 @@ def in_view(view: DepthView, points_xyz: np.ndarray, max_depth_m: float, occlusi
 
 
 def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen_ns: np.ndarray,
-                       margin_m: float = 0.15, after_s: float = 1.0, max_depth_m: float = 4.0) -> tuple[int, int]:
+                       through_margin_m: float = 0.1, consistent_margin_m: float = 0.05, after_s: float = 1.0,
+                       max_depth_m: float = 4.0) -> tuple[int, int]:
     """(through, consistent) votes over the views taken at least ``after_s`` after each point
     was last observed: "through" when the view's nearest return in the point's block lies more
-    than ``margin_m`` beyond it, "consistent" when a return lies within ``margin_m`` of it.
+    than ``through_margin_m`` beyond it, "consistent" when a return lies within
+    ``consistent_margin_m`` of it (tight: an object taken off a table leaves the table top a few
+    centimetres behind its lowest points).
     Blocks with a nearer surface (occluded) or no return do not vote."""
     pts = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
     seen = np.asarray(last_seen_ns, dtype=np.int64).reshape(-1)
@@ -83,6 +86,6 @@ def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen
             continue
         _, z, d = project(view, pts[later], min_depth_m=0.3, max_depth_m=max_depth_m)
         ret = d > 0
-        through += int(np.count_nonzero(ret & (d > z + margin_m)))
-        consistent += int(np.count_nonzero(ret & (np.abs(d - z) <= margin_m)))
+        through += int(np.count_nonzero(ret & (d > z + through_margin_m)))
+        consistent += int(np.count_nonzero(ret & (np.abs(d - z) <= consistent_margin_m)))
     return through, consistent

@@ -144,7 +144,8 @@ class MapStep:
         exclude = np.zeros(frame.depth_m.shape, bool)
         for ts in tracked:
             seg = ts.segment
-            obs = self.lifter.add(frame.index, frame.stamp_ns, ts.track_id, seg.mask, frame)
+            x0, y0, x1, y1 = (int(v) for v in seg.box_xyxy)  # x1, y1 exclusive: as inclusive, one spare pixel
+            obs = self.lifter.add(frame.index, frame.stamp_ns, ts.track_id, seg.mask, frame, (x0, y0, x1, y1))
             box, png = encode_mask(seg.mask, seg.box_xyxy)
             rows.append(ObservationRow(frame.index, frame.stamp_ns, ts.track_id, seg.box_xyxy.astype(np.float32),
                                        int(seg.area_px), float(seg.score), np.asarray(obs.centroid_xyz), box, png,

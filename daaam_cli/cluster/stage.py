@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 
 def heading_yaw(T_world_cam: np.ndarray, up_world: np.ndarray) -> float:
     """Heading of the camera's forward axis about ``up_world`` (0 along the first horizontal axis)."""
-    from daaam_cli.export.formats import horizontal_basis
+    from daaam_cli.core.geometry import horizontal_basis
 
     basis = horizontal_basis(up_world)
     fwd = T_world_cam[:3, 2]

@@ -88,3 +88,14 @@ def is_rigid(T: np.ndarray, atol: float = 1e-4) -> bool:
     R = T[:3, :3]
     return bool(np.allclose(R @ R.T, np.eye(3), atol=atol) and abs(np.linalg.det(R) - 1) < atol
                 and np.allclose(T[3], [0, 0, 0, 1], atol=atol))
+
+
+def horizontal_basis(up_world: np.ndarray) -> np.ndarray:
+    """(2, 3) orthonormal axes spanning the plane perpendicular to ``up_world``."""
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    ref = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = ref - (ref @ up) * up
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    return np.stack([e1, e2])

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
+from daaam_cli.core.geometry import horizontal_basis
 from daaam_cli.core.scene_graph import SceneGraph
 
 FORMATS = ("json", "graphml", "spark-dsg", "png")
@@ -168,17 +169,6 @@ def write_spark_dsg(graph: SceneGraph, path: Path) -> None:
 
 
 # -- picture ----------------------------------------------------------------------------------
-
-def horizontal_basis(up_world: np.ndarray) -> np.ndarray:
-    """(2, 3) orthonormal axes spanning the plane perpendicular to ``up_world``."""
-    up = np.asarray(up_world, dtype=np.float64)
-    up = up / np.linalg.norm(up)
-    ref = np.array([1.0, 0, 0]) if abs(up[0]) < 0.9 else np.array([0, 1.0, 0])
-    e1 = ref - (ref @ up) * up
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
-    return np.stack([e1, e2])
-
 
 def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None = None, dpi: int = 130,
               max_labels: int = 40) -> None:

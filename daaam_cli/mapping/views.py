@@ -68,7 +68,7 @@ def in_view(view: DepthView, points_xyz: np.ndarray, max_depth_m: float, occlusi
 def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen_ns: np.ndarray,
                        through_margin_m: float = 0.1, consistent_margin_m: float = 0.05, after_s: float = 1.0,
                        max_depth_m: float = 4.0) -> tuple[int, int]:
-    """(through, consistent) votes over the views taken at least ``after_s`` after each point
+    """(through, consistent) votes over the views (in time order) taken at least ``after_s`` after each point
     was last observed: "through" when the view's nearest return in the point's block lies more
     than ``through_margin_m`` beyond it, "consistent" when a return lies within
     ``consistent_margin_m`` of it (tight: an object taken off a table leaves the table top a few
@@ -80,7 +80,10 @@ def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen
     if pts.shape[0] == 0:
         return 0, 0
     wait_ns = int(after_s * 1e9)
-    for view in views:
+    stamps = np.fromiter((v.stamp_ns for v in views), dtype=np.int64, count=len(views))
+    # views are in time order: none before the earliest point may vote
+    first = int(np.searchsorted(stamps, int(seen.min()) + wait_ns, side="right"))
+    for view in views[first:]:
         later = np.flatnonzero(view.stamp_ns > seen + wait_ns)
         if later.size == 0:
             continue

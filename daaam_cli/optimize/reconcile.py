@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.configuration import doc
+from daaam_cli.core.geometry import horizontal_basis
 
 
 @dataclass
@@ -235,9 +236,7 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
         return {}
     up = np.asarray(up_world, dtype=np.float64)
     up = up / max(np.linalg.norm(up), 1e-12)
-    ax = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    ax /= np.linalg.norm(ax)
-    plane = np.stack([ax, np.cross(up, ax)])
+    plane = horizontal_basis(up)
     usable = [k for k, f in enumerate(fragments)
               if not f.dynamic and f.points_xyz is not None and len(f.points_xyz) >= 10]
     geo: dict[int, tuple[np.ndarray, np.ndarray, float, float, float, float]] = {}

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from daaam_cli.cluster.config import ClusterConfig
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.export.config import ExportConfig
 from daaam_cli.ingest.config import IngestConfig

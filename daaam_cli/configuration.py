@@ -10,22 +10,19 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import hashlib
-import json
 import types
 import typing
 from pathlib import Path
 from typing import Any
 
+from daaam_cli.core.config_fields import config_hash, doc, to_dict
 from daaam_cli.errors import ConfigError
+
+__all__ = ["CONFIG_DIR", "DEFAULT_CONFIG_PATH", "config_hash", "describe_fields", "doc", "load_config",
+           "parse_override", "to_dict"]
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
-
-
-def doc(text: str) -> dict[str, str]:
-    """Field metadata holding the field's documentation (shown by ``daaam config``)."""
-    return {"doc": text}
 
 
 def _type_name(tp: Any) -> str:
@@ -195,18 +192,6 @@ def load_config(
             patch = {part: patch}
         data = _merge(data, patch)
     return _build(DaaamConfig, data, "")
-
-
-def to_dict(cfg: Any) -> dict[str, Any]:
-    """The config as plain JSON/YAML-able data."""
-    return dataclasses.asdict(cfg)
-
-
-def config_hash(section: Any) -> str:
-    """A short stable hash of a config (or a section of one)."""
-    data = dataclasses.asdict(section) if dataclasses.is_dataclass(section) else section
-    blob = json.dumps(data, sort_keys=True, default=str).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
 
 
 def describe_fields(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 
 
 @dataclass

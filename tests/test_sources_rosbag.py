@@ -12,8 +12,8 @@ from conftest import shared_data
 
 from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.frames import frames_info, iter_frames
-from daaam_cli.ingest.sync import pair_stamps
 from daaam_cli.sources.rosbag import StreamPairer, read_transforms
+from daaam_cli.sources.sync import pair_stamps
 
 EVO = "tum_trajectories_and_bags_evo"
 MS = 1_000_000

@@ -1,4 +1,4 @@
-"""RGB↔depth pairing and pose interpolation (daaam_cli.ingest.sync)."""
+"""RGB↔depth pairing and pose interpolation (daaam_cli.sources.sync)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from daaam_cli.core.geometry import make_T
-from daaam_cli.ingest.sync import PoseTrack, pair_stamps
+from daaam_cli.sources.sync import PoseTrack, pair_stamps
 
 MS = 1_000_000
 

@@ -628,7 +628,7 @@ def config_show(*, opts: GlobalOptions) -> None:
     import yaml
 
     from daaam_cli.cli.console import out
-    from daaam_cli.configuration import to_dict
+    from daaam_cli.core.config_fields import to_dict
 
     out.print(yaml.safe_dump(to_dict(opts.load_config()), sort_keys=False), end="")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 from daaam_cli.models.config import DescriberConfig, EmbedderConfig
 
 

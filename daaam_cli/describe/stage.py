@@ -14,7 +14,7 @@ from daaam_cli.artifacts import map_tables as mt
 from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.parquet_io import TableHeader, read_header, read_table, write_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
-from daaam_cli.configuration import config_hash
+from daaam_cli.core.config_fields import config_hash
 
 SEL_FORMAT, DESC_FORMAT, PLACE_DESC_FORMAT = (
     "daaam.describe.selections", "daaam.describe.descriptions", "daaam.describe.place_descriptions")

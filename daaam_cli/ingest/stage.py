@@ -10,7 +10,7 @@ from daaam_cli.artifacts import frames as frames_artifact
 from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, file_fingerprint, fingerprint_of
-from daaam_cli.configuration import config_hash, to_dict
+from daaam_cli.core.config_fields import config_hash, to_dict
 from daaam_cli.errors import InputError
 
 

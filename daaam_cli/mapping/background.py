@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
 
 

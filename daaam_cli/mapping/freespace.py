@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 from daaam_cli.core.types import RGBDFrame
 
 

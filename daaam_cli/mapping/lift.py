@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from daaam_cli.configuration import doc
 from daaam_cli.core.camera import backproject_pixels
+from daaam_cli.core.config_fields import doc
 from daaam_cli.core.types import RGBDFrame
 
 _KEY_OFFSET = 1 << 20  # voxel indices in [-2^20, 2^20) per axis: ±21 km at 2 cm

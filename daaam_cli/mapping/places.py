@@ -62,7 +62,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 
 UNKNOWN, TRAVERSABLE, NON_TRAVERSABLE = 0, 1, 2
 LABEL_NAMES = {UNKNOWN: "unknown", TRAVERSABLE: "traversable", NON_TRAVERSABLE: "non_traversable"}

@@ -13,7 +13,7 @@ from daaam_cli.artifacts import map_tables as mt
 from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
 from daaam_cli.artifacts.parquet_io import TableHeader, write_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
-from daaam_cli.configuration import config_hash
+from daaam_cli.core.config_fields import config_hash
 from daaam_cli.errors import InputError
 
 OUTPUTS = [layout.MAP_OBSERVATIONS, layout.MAP_FRAGMENTS, layout.MAP_PLACES, layout.MAP_PLACE_EDGES,

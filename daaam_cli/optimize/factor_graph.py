@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 
 
 @dataclass

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.configuration import doc
+from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
 
 

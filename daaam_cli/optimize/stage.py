@@ -17,7 +17,7 @@ from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.parquet_io import read_header, read_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
-from daaam_cli.configuration import config_hash
+from daaam_cli.core.config_fields import config_hash
 from daaam_cli.core.geometry import invert_T
 
 FORMAT = "daaam.optimize.objects"

@@ -114,7 +114,7 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
     from daaam_cli.artifacts import layout
     from daaam_cli.artifacts import map_tables as mt
     from daaam_cli.artifacts.run_dir import RunDir
-    from daaam_cli.configuration import config_hash
+    from daaam_cli.core.config_fields import config_hash
     from daaam_cli.describe import stage as ds
     from daaam_cli.describe.pipeline import DescribeStep
     from daaam_cli.errors import ConfigError, InputError

@@ -20,7 +20,7 @@ import numpy as np
 
 from daaam_cli import __version__
 from daaam_cli.artifacts.atomic import write_json_atomic, write_text_atomic
-from daaam_cli.configuration import config_hash
+from daaam_cli.core.config_fields import config_hash
 from daaam_cli.core.geometry import invert_T, matrix_to_quat_wxyz
 from daaam_cli.core.types import CameraIntrinsics
 from daaam_cli.errors import ConfigError, InputError

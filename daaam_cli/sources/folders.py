@@ -41,8 +41,8 @@ from daaam_cli.artifacts.frames import EncodedFrame
 from daaam_cli.core.geometry import T_from_pose
 from daaam_cli.core.types import CameraIntrinsics
 from daaam_cli.errors import InputError
-from daaam_cli.ingest.sync import PoseTrack, pair_stamps
 from daaam_cli.sources.base import SourceInfo, SourceStats
+from daaam_cli.sources.sync import PoseTrack, pair_stamps
 
 # TUM RGB-D calibrations of the colour cameras (https://cvg.cit.tum.de/data/datasets/rgbd-dataset/
 # file_formats#intrinsic_camera_calibration_of_the_kinect). Distortion in OpenCV order

@@ -8,7 +8,7 @@ Two passes keep memory bounded:
    image topic (encoding, frame) and of the CameraInfo topic is peeked at;
 2. :meth:`RosbagSource.frames` streams the image and CameraInfo messages once, in a reader
    thread, pairs colour with depth by header stamp (:class:`StreamPairer`, the streaming form
-   of :func:`~daaam_cli.ingest.sync.pair_stamps`) and looks the camera pose up in the tree.
+   of :func:`~daaam_cli.sources.sync.pair_stamps`) and looks the camera pose up in the tree.
    Image messages are parsed without copying their pixels (:func:`parse_image_message`,
    rosbags' deserialiser as the fallback).
 
@@ -40,8 +40,8 @@ from daaam_cli.artifacts.frames import EncodedFrame
 from daaam_cli.core.geometry import quat_wxyz_to_matrix
 from daaam_cli.core.types import CameraIntrinsics
 from daaam_cli.errors import DaaamError, InputError
-from daaam_cli.ingest.sync import pair_stamps
 from daaam_cli.sources.base import SourceInfo, SourceStats
+from daaam_cli.sources.sync import pair_stamps
 from daaam_cli.sources.tf_tree import TfTree, normalize_frame
 
 IMAGE = "sensor_msgs/msg/Image"

@@ -4,7 +4,7 @@ Edges come from ``/tf_static`` (fixed), ``/tf`` and pose topics (``nav_msgs/Odom
 ``geometry_msgs/PoseStamped``: parent = header frame, child = child frame or the camera frame),
 each stored as ``T_parent_child``. Like tf2, every frame has at most one parent, so the
 frames form a forest; a lookup walks both frames up to their common ancestor and composes
-the edges, each interpolated at the query stamp (:class:`~daaam_cli.ingest.sync.PoseTrack`).
+the edges, each interpolated at the query stamp (:class:`~daaam_cli.sources.sync.PoseTrack`).
 
 Frame ids are normalised without a leading ``/`` (ROS 1 allowed ``/odom``).
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from daaam_cli.core.geometry import invert_T
-from daaam_cli.ingest.sync import PoseTrack
+from daaam_cli.sources.sync import PoseTrack
 
 
 def normalize_frame(frame_id: str) -> str:

@@ -26,14 +26,13 @@ from daaam_cli.models.attribute_describer import (
 )
 from daaam_cli.models.config import DescriberConfig, EndpointConfig
 from daaam_cli.models.describer import (
-    DESCRIBERS,
     BatchingDescriber,
     DescribeItem,
     DescribeQueue,
     Describer,
     describe_all,
-    make_describer,
 )
+from daaam_cli.models.registry import DESCRIBERS, make_describer
 
 RNG_SEED = 7
 

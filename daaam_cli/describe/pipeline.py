@@ -19,7 +19,8 @@ from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FragmentGeometry, support_of
 from daaam_cli.describe.frame_selection import FrameSelection, select_frames
 from daaam_cli.describe.windows import WindowProblem
-from daaam_cli.models.describer import DescribeItem, DescribeQueue, make_describer
+from daaam_cli.models.describer import DescribeItem, DescribeQueue
+from daaam_cli.models.registry import make_describer
 
 
 @dataclass

@@ -66,8 +66,8 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     import pyarrow as pa
 
     from daaam_cli.describe.places import describe_places
-    from daaam_cli.models.describer import make_describer
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
+    from daaam_cli.models.registry import make_describer
 
     t_desc = time.perf_counter()
     m = load_map(run)

@@ -8,7 +8,8 @@ A describer turns (full frame, fragment mask) pairs into one description each. B
 * ``hf``: any local transformers image-text-to-text model — :mod:`daaam_cli.models.hf_describer`.
 * ``openai``: an OpenAI-compatible vision chat endpoint — :mod:`daaam_cli.models.openai_describer`.
 
-Factories import their backend module (and its heavy libraries) only when called.
+The backends are named in :mod:`daaam_cli.models.registry` (``make_describer``), which imports a
+backend module (and its heavy libraries) only when it is built; this module imports none.
 
 :class:`DescribeQueue` accumulates pending items and sends them to the model in batches
 (describe once ``min_pending`` are waiting, at most ``max_batch`` per model call; the
@@ -18,7 +19,6 @@ the realtime runner share one batching policy.
 
 from __future__ import annotations
 
-import difflib
 import time
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
@@ -26,7 +26,6 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from daaam_cli.errors import ConfigError
 from daaam_cli.models.config import DescriberConfig
 
 
@@ -77,57 +76,7 @@ class Describer(Protocol):
 
 
 DescriberFactory = Callable[[DescriberConfig], Describer]
-
-
-def _attributes(cfg: DescriberConfig) -> Describer:
-    from daaam_cli.models.attribute_describer import AttributeDescriber
-
-    return AttributeDescriber.from_config(cfg)
-
-
-def _dam(cfg: DescriberConfig) -> Describer:
-    from daaam_cli.models.dam_describer import DamDescriber
-
-    return DamDescriber.from_config(cfg)
-
-
-def _hf(cfg: DescriberConfig) -> Describer:
-    from daaam_cli.models.hf_describer import HFDescriber
-
-    return HFDescriber.from_config(cfg)
-
-
-def _openai(cfg: DescriberConfig) -> Describer:
-    from daaam_cli.models.openai_describer import OpenAIDescriber
-
-    return OpenAIDescriber.from_config(cfg)
-
-
-DESCRIBERS: dict[str, DescriberFactory] = {
-    "attributes": _attributes,
-    "dam": _dam,
-    "hf": _hf,
-    "openai": _openai,
-}
-"""Backend name → factory (imports the backend lazily)."""
-
-
-def register_describer(name: str, factory: DescriberFactory) -> None:
-    """Add a backend under ``name`` (e.g. from a plugin or a test)."""
-    DESCRIBERS[name] = factory
-
-
-def make_describer(cfg: DescriberConfig | None = None) -> Describer:
-    """Build the describer that ``cfg.backend`` names (default: ``attributes``)."""
-    cfg = cfg or DescriberConfig()
-    try:
-        factory = DESCRIBERS[cfg.backend]
-    except KeyError:
-        close = difflib.get_close_matches(cfg.backend, list(DESCRIBERS), n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
-        raise ConfigError(
-            f"describer backend '{cfg.backend}' is unknown; available: {', '.join(DESCRIBERS)}{hint}") from None
-    return factory(cfg)
+"""Builds a describer from its config (the registry: :mod:`daaam_cli.models.registry`)."""
 
 
 class BatchingDescriber:

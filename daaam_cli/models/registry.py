@@ -1,0 +1,59 @@
+"""Model backends by name: tables of ``"module:Class"`` strings, imported on demand.
+
+The protocols (:mod:`daaam_cli.models.describer`) import no backend, and the backends import
+the protocols; this module sits above both and is the only place that names every backend,
+the way rosbags maps storage names to plugin classes in one table. A backend class is built
+with ``Class.from_config(cfg)``; a test or plugin may register any callable ``cfg → model``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from daaam_cli.errors import ConfigError
+
+Factory = Callable[[Any], Any]
+
+DESCRIBERS: dict[str, str | Factory] = {
+    "attributes": "daaam_cli.models.attribute_describer:AttributeDescriber",
+    "dam": "daaam_cli.models.dam_describer:DamDescriber",
+    "hf": "daaam_cli.models.hf_describer:HFDescriber",
+    "openai": "daaam_cli.models.openai_describer:OpenAIDescriber",
+}
+"""Describer backend name → ``"module:Class"`` (or a registered factory)."""
+
+
+def resolve(entry: str | Factory) -> Factory:
+    """The factory an entry names: ``"module:Class"`` → ``Class.from_config``; callables as they are."""
+    if callable(entry):
+        return entry
+    module, name = entry.split(":")
+    obj = getattr(importlib.import_module(module), name)
+    return obj.from_config if hasattr(obj, "from_config") else obj  # type: ignore[no-any-return]
+
+
+def lookup(table: dict[str, str | Factory], name: str, what: str) -> Factory:
+    """The factory registered under ``name``; an unknown name is a ConfigError with a did-you-mean."""
+    try:
+        entry = table[name]
+    except KeyError:
+        close = difflib.get_close_matches(name, list(table), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ConfigError(f"{what} '{name}' is unknown; available: {', '.join(table)}{hint}") from None
+    return resolve(entry)
+
+
+def register_describer(name: str, factory: str | Factory) -> None:
+    """Add a describer backend under ``name`` (a ``"module:Class"`` string or a factory)."""
+    DESCRIBERS[name] = factory
+
+
+def make_describer(cfg: Any = None) -> Any:
+    """Build the :class:`~daaam_cli.models.describer.Describer` that ``cfg.backend`` names."""
+    from daaam_cli.models.config import DescriberConfig
+
+    cfg = cfg or DescriberConfig()
+    return lookup(DESCRIBERS, cfg.backend, "describer backend")(cfg)

@@ -15,7 +15,7 @@ from daaam_cli.artifacts.frames import frames_info, iter_frames, read_poses
 from daaam_cli.errors import InputError
 from daaam_cli.ingest.config import IngestConfig
 from daaam_cli.sources import folders
-from daaam_cli.sources.base import detect_format
+from daaam_cli.sources.registry import detect_format
 
 SEVEN = "7scenes_redkitchen_tsdf"
 

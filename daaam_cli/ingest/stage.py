@@ -37,7 +37,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
     ``on_frame(frame, index)`` is called for every kept frame as it is written (the realtime
     runner feeds the map stage from it); with it the stage always runs (no up-to-date skip).
     """
-    from daaam_cli.sources.base import open_source
+    from daaam_cli.sources.registry import open_source
 
     src = Path(src)
     if not src.exists():

@@ -233,7 +233,7 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
                threading.Thread(target=describer, name="daaam-describe", daemon=True)]
     run = RunDir(out)
     # up_world is known from the source only once ingest opened it; take it from the first frame's source info
-    from daaam_cli.sources.base import open_source
+    from daaam_cli.sources.registry import open_source
 
     source_info = open_source(Path(src), cfg.ingest).info
     state["up_world"] = source_info.up_world

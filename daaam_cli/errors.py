@@ -36,3 +36,11 @@ class NotBuiltError(DaaamError):
 
 class EndpointError(DaaamError):
     """A configured model endpoint (OpenAI-compatible server) failed or is absent."""
+
+
+class ModelFileError(DaaamError):
+    """A model weights file is missing, truncated, corrupt or of the wrong kind."""
+
+
+class ModelMissingError(ModelFileError):
+    """A model weights file was not found in any of the places daaam looks."""

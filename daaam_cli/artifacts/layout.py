@@ -38,6 +38,7 @@ MAP_DEBUG_DIR = "map/debug"
 DESCRIBE_SELECTIONS = "describe/selections.parquet"
 DESCRIBE_DESCRIPTIONS = "describe/descriptions.parquet"
 DESCRIBE_PLACES = "describe/place_descriptions.parquet"
+DESCRIBE_CLASSES = "describe/class_votes.parquet"
 DESCRIBE_SUMMARY = "describe/summary.json"
 
 # optimize

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 FORMAT = "daaam.scene_graph"
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: objects carry class_name, class_score, class_votes
 
 
 @dataclass
@@ -54,6 +54,9 @@ class ObjectNode:
     feature: np.ndarray | None = None
     fragment_ids: list[int] = field(default_factory=list)
     num_observations: int = 0
+    class_name: str | None = None  # COCO name from the detector's votes, None when unsupported
+    class_score: float = 0.0  # the class's share of the object's votes
+    class_votes: dict[str, float] = field(default_factory=dict)  # class name → summed vote weight
 
     def position_at(self, t_s: float) -> np.ndarray:
         """Best estimate of where the object was at ``t_s`` (trajectory, placements, else position)."""
@@ -170,7 +173,8 @@ class SceneGraph:
                 bbox_min_xyz=o.bbox_min_xyz, bbox_max_xyz=o.bbox_max_xyz, first_seen_s=o.first_seen_s,
                 last_seen_s=last_seen, observation_timeline=timeline, history=history, placements=placements,
                 region_id=o.region_id, dynamic=o.dynamic, trajectory=traj, feature=o.feature,
-                fragment_ids=list(o.fragment_ids), num_observations=o.num_observations))
+                fragment_ids=list(o.fragment_ids), num_observations=o.num_observations,
+                class_name=o.class_name, class_score=o.class_score, class_votes=dict(o.class_votes)))
         places = [p for p in self.places if p.first_seen_s <= t_s]
         place_ids = {p.id for p in places}
         object_ids = {o.id for o in objects}
@@ -204,6 +208,9 @@ class SceneGraph:
             "objects": [{
                 "id": o.id,
                 "description": o.description,
+                "class_name": o.class_name,
+                "class_score": float(o.class_score),
+                "class_votes": {str(k): float(v) for k, v in o.class_votes.items()},
                 "history": [{"description": h.description, "start_s": h.start_s, "end_s": h.end_s} for h in o.history],
                 "position_xyz": vec(o.position_xyz),
                 "bbox_min_xyz": vec(o.bbox_min_xyz),
@@ -268,6 +275,8 @@ class SceneGraph:
             trajectory=[tuple(float(x) for x in row) for row in o.get("trajectory", [])],  # type: ignore[misc]
             feature=arr(o.get("feature")), fragment_ids=[int(f) for f in o.get("fragment_ids", [])],
             num_observations=int(o.get("num_observations", 0)),
+            class_name=o.get("class_name"), class_score=float(o.get("class_score") or 0.0),
+            class_votes={str(k): float(v) for k, v in (o.get("class_votes") or {}).items()},
         ) for o in data.get("objects", [])]
         places = [PlaceNode(
             id=int(p["id"]), position_xyz=arr3(p["position_xyz"]), description=p.get("description", ""),

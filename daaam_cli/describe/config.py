@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from daaam_cli.core.config_fields import doc
-from daaam_cli.models.config import DescriberConfig, EmbedderConfig
+from daaam_cli.describe.classes import ClassVoteParams
+from daaam_cli.models.config import DescriberConfig, DetectorConfig, EmbedderConfig
 
 
 @dataclass
@@ -24,6 +25,11 @@ class DescribeConfig:
         "A fragment takes part in a window's selection when it has at least this many observations in it."))
     describer: DescriberConfig = field(default_factory=DescriberConfig, metadata=doc("The localized captioner."))
     embedder: EmbedderConfig = field(default_factory=EmbedderConfig, metadata=doc("Text and image embedders."))
+    detector: DetectorConfig = field(default_factory=DetectorConfig, metadata=doc(
+        "Object detector run on every selected frame; fragments get class votes from the boxes they overlap. "
+        "Without its weights the stage warns once and goes on without classes."))
+    classes: ClassVoteParams = field(default_factory=ClassVoteParams, metadata=doc(
+        "How masks vote for detection classes and when votes name a class."))
     place_views: int = field(default=3, metadata=doc(
         "Views described per place; its description is the majority vote over them."))
     place_patch_radius_m: float = field(default=0.5, metadata=doc(

@@ -48,16 +48,27 @@ def fragment_geometry(points_xyz: np.ndarray, centroid_xyz: np.ndarray, R_align:
                             lo[:2], hi[:2], np.asarray(centroid_xyz, dtype=np.float64))
 
 
-def support_of(k: int, geoms: list[FragmentGeometry], on_floor_m: float = 0.08, gap_m: float = 0.12) -> str | None:
-    """What fragment ``k`` stands on: 'the floor', 'another object', or None (unknown)."""
+FLOOR = -1
+"""What :func:`supporter_of` returns for a fragment standing on the floor."""
+
+
+def supporter_of(k: int, geoms: list[FragmentGeometry], on_floor_m: float = 0.08, gap_m: float = 0.12) -> int | None:
+    """What fragment ``k`` stands on: :data:`FLOOR`, the index of a larger fragment whose top it
+    rests on, or None (unknown)."""
     g = geoms[k]
     if g.bottom_m <= on_floor_m:
-        return "the floor"
+        return FLOOR
     centre = (g.footprint_min + g.footprint_max) / 2
     for j, other in enumerate(geoms):
         if j == k or other.size_xyz_m[:2].prod() <= g.size_xyz_m[:2].prod():
             continue
         inside = np.all(centre >= other.footprint_min - 0.05) and np.all(centre <= other.footprint_max + 0.05)
         if inside and abs(g.bottom_m - other.top_m) <= gap_m:
-            return "another object"
+            return j
     return None
+
+
+def support_of(k: int, geoms: list[FragmentGeometry], on_floor_m: float = 0.08, gap_m: float = 0.12) -> str | None:
+    """What fragment ``k`` stands on: 'the floor', 'another object', or None (unknown)."""
+    j = supporter_of(k, geoms, on_floor_m, gap_m)
+    return None if j is None else ("the floor" if j == FLOOR else "another object")

@@ -1,13 +1,16 @@
 """The describe stage as step functions: one call per window, one ``finish`` at the end.
 
 Per window (paper §3B–C): visibility and quality matrices → frame selection (eq. 1, 2) →
-each fragment's mask in its selected frame goes to the batching describer queue. Results
+the detector on every selected frame, each fragment visible there voting for the classes of
+the boxes its mask overlaps (:mod:`daaam_cli.describe.classes`) → each fragment's mask in its
+selected frame goes to the batching describer queue, with the class its votes name so far. Results
 come back in submission order with their (window, fragment, frame) keys; descriptions are
 embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as windows close.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,12 +18,16 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
+from daaam_cli.describe.classes import mask_votes, name_the_class, resolve_class
 from daaam_cli.describe.config import DescribeConfig
-from daaam_cli.describe.context import FragmentGeometry, support_of
+from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
 from daaam_cli.describe.frame_selection import FrameSelection, select_frames
 from daaam_cli.describe.windows import WindowProblem
+from daaam_cli.errors import ModelMissingError
 from daaam_cli.models.describer import DescribeItem, DescribeQueue
-from daaam_cli.models.registry import make_describer
+from daaam_cli.models.registry import make_describer, make_detector
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -40,6 +47,18 @@ class DescriptionRow:
     frame_index: int
     quality: float
     text: str
+    class_name: str | None = None  # the class the fragment's votes named when it was described
+
+
+@dataclass
+class ClassVoteRow:
+    fragment_id: int
+    frame_index: int
+    class_id: int
+    class_name: str
+    weight: float
+    score: float
+    overlap: float
 
 
 @dataclass
@@ -64,20 +83,64 @@ class DescribeStep:
     selections: list[SelectionRow] = field(default_factory=list)
     descriptions: list[DescriptionRow] = field(default_factory=list)
     windows: list[WindowStats] = field(default_factory=list)
+    class_votes: list[ClassVoteRow] = field(default_factory=list)
+    detector: Any = None  # a Detector, or None (no detector: no classes)
+    detector_status: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.describer = make_describer(self.cfg.describer)
         self.queue = DescribeQueue.from_config(self.describer, self.cfg.describer)
+        if self.detector is None and not self.detector_status:
+            self.detector, self.detector_status = load_detector(self.cfg.detector)
+        self.detect_s = 0.0
+        self.detected_frames = 0
+        self._weights: dict[int, dict[int, float]] = {}  # fragment id → class id → summed vote weight
         self.set_geometry(self.geometry)
-        # queue key → (fragment, window, window start ns, window end ns, frame, quality)
-        self._meta: dict[int, tuple[int, int, int, int, int, float]] = {}
+        # queue key → (fragment, window, window start ns, window end ns, frame, quality, class)
+        self._meta: dict[int, tuple[int, int, int, int, int, float, str | None]] = {}
 
     def set_geometry(self, geometry: dict[int, FragmentGeometry]) -> None:
         """The fragments' 3D context (the realtime runner updates it before each window)."""
         self.geometry = geometry
         ids = sorted(geometry)
         geoms = [geometry[i] for i in ids]
-        self._support = {fid: support_of(k, geoms) for k, fid in enumerate(ids)}
+        self._supporter: dict[int, int | None] = {}
+        for k, fid in enumerate(ids):
+            j = supporter_of(k, geoms)
+            self._supporter[fid] = j if j is None or j == FLOOR else ids[j]
+
+    def class_of(self, fragment_id: int) -> str | None:
+        """The class the fragment's votes name so far, or None."""
+        found = resolve_class(self._weights.get(fragment_id, {}), self.cfg.classes)
+        return None if found is None or self.detector is None else self.detector.classes[found[0]]
+
+    def _support(self, fragment_id: int) -> str | None:
+        j = self._supporter.get(fragment_id)
+        if j is None:
+            return None
+        if j == FLOOR:
+            return "the floor"
+        name = self.class_of(j)
+        return f"the {name}" if name else "another object"
+
+    def _vote(self, problem: WindowProblem, i: int, frame: RGBDFrame, masks: dict[int, np.ndarray]) -> None:
+        """Detect in selected frame row ``i`` and let every fragment visible there vote."""
+        import time
+
+        t0 = time.perf_counter()
+        dets = self.detector.detect(frame.rgb)
+        self.detected_frames += 1
+        if len(dets):
+            for j in np.flatnonzero(problem.visible[i]):
+                fid = int(problem.fragment_ids[j])
+                mask = masks.setdefault(int(j), self.get_mask(int(problem.obs_row[i, j])))
+                for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores,
+                                    self.cfg.classes.min_overlap):
+                    self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
+                                                         v.weight, v.score, v.overlap))
+                    w = self._weights.setdefault(fid, {})
+                    w[v.class_id] = w.get(v.class_id, 0.0) + v.weight
+        self.detect_s += time.perf_counter() - t0
 
     def window(self, problem: WindowProblem, start_ns: int, end_ns: int) -> FrameSelection:
         """Select frames of one window and queue its fragments for description."""
@@ -89,32 +152,62 @@ class DescribeStep:
         for j, i in enumerate(sel.assignment):
             if i >= 0:
                 by_frame.setdefault(int(i), []).append(j)
+        frames: dict[int, RGBDFrame] = {}  # each selected frame decoded once for detector and describer
+        masks: dict[tuple[int, int], np.ndarray] = {}
+        if self.detector is not None:
+            for i in sorted({int(i) for i in sel.frames} | set(by_frame)):
+                frames[i] = self.get_frame(int(problem.frame_indices[i]))
+                row_masks: dict[int, np.ndarray] = {}
+                self._vote(problem, i, frames[i], row_masks)
+                masks.update({(i, j): m for j, m in row_masks.items()})
         for i, cols in sorted(by_frame.items()):
-            frame = self.get_frame(int(problem.frame_indices[i]))
+            frame = frames.get(i) or self.get_frame(int(problem.frame_indices[i]))
             for j in cols:
                 fid = int(problem.fragment_ids[j])
                 q = float(problem.quality[i, j])
                 self.selections.append(SelectionRow(problem.window_index, frame.index, fid, q))
                 geo = self.geometry.get(fid)
+                mask = masks.get((i, j))
                 item = DescribeItem(
-                    image=frame.rgb, mask=self.get_mask(int(problem.obs_row[i, j])),
+                    image=frame.rgb, mask=self.get_mask(int(problem.obs_row[i, j])) if mask is None else mask,
                     size_xyz_m=None if geo is None else geo.size_xyz_m,
                     height_above_floor_m=None if geo is None else max(geo.bottom_m, 0.0),
                     centroid_xyz=None if geo is None else geo.centroid_xyz,
-                    support=self._support.get(fid))
+                    support=self._support(fid), class_name=self.class_of(fid))
                 key = self.queue.submit(item)
-                self._meta[key] = (fid, problem.window_index, start_ns, end_ns, frame.index, q)
+                self._meta[key] = (fid, problem.window_index, start_ns, end_ns, frame.index, q, item.class_name)
         self._collect(self.queue.flush())
         return sel
 
     def _collect(self, results: list[Any]) -> None:
         for r in results:
-            fid, w, s, e, frame_index, q = self._meta.pop(r.key)
-            self.descriptions.append(DescriptionRow(fid, w, s, e, frame_index, q, r.text))
+            fid, w, s, e, frame_index, q, cls = self._meta.pop(r.key)
+            self.descriptions.append(DescriptionRow(fid, w, s, e, frame_index, q, r.text, cls))
 
     def finish(self) -> list[DescriptionRow]:
+        """Describe what is pending; descriptions made before a fragment's class was known get it
+        now (attribute descriptions name it as their noun), so their embeddings see it."""
         self._collect(self.queue.flush(force=True))
+        for d in self.descriptions:
+            if d.class_name is None:
+                d.class_name = self.class_of(d.fragment_id)
+                if d.class_name is not None:
+                    d.text = name_the_class(d.text, d.class_name)
         return self.descriptions
+
+
+def load_detector(cfg: Any) -> tuple[Any, dict[str, Any]]:
+    """(detector or None, status for the stage summary and ``run.json``). Weights that are not
+    found by lookup (or unreadable there) warn once and give no detector; an explicit bad file is an error."""
+    if cfg.backend == "none":
+        return None, {"ran": False, "reason": "detector.backend is 'none'"}
+    try:
+        detector = make_detector(cfg)
+    except ModelMissingError as exc:
+        log.warning("no object classes: %s", exc)
+        return None, {"ran": False, "backend": cfg.backend, "model": cfg.model, "reason": str(exc)}
+    return detector, {"ran": True, "backend": cfg.backend, "model": cfg.model,
+                      "model_path": str(getattr(detector, "path", "") or "")}
 
 
 def majority_vote(texts: list[str], weights: list[float] | None = None) -> str:

@@ -16,11 +16,13 @@ from daaam_cli.artifacts.parquet_io import TableHeader, read_header, read_table,
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
 from daaam_cli.core.config_fields import config_hash
 
-SEL_FORMAT, DESC_FORMAT, PLACE_DESC_FORMAT = (
-    "daaam.describe.selections", "daaam.describe.descriptions", "daaam.describe.place_descriptions")
-SCHEMA_VERSION = "1.0"
+SEL_FORMAT, DESC_FORMAT, PLACE_DESC_FORMAT, CLASS_FORMAT = (
+    "daaam.describe.selections", "daaam.describe.descriptions", "daaam.describe.place_descriptions",
+    "daaam.describe.class_votes")
+SCHEMA_VERSION = "1.1"  # 1.1: descriptions.class_name, class_votes.parquet
 MAJOR = 1
-OUTPUTS = [layout.DESCRIBE_SELECTIONS, layout.DESCRIBE_DESCRIPTIONS, layout.DESCRIBE_PLACES, layout.DESCRIBE_SUMMARY]
+OUTPUTS = [layout.DESCRIBE_SELECTIONS, layout.DESCRIBE_DESCRIPTIONS, layout.DESCRIBE_PLACES, layout.DESCRIBE_CLASSES,
+           layout.DESCRIBE_SUMMARY]
 
 
 def _col(table: Any, name: str) -> np.ndarray:
@@ -65,6 +67,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     """
     import pyarrow as pa
 
+    from daaam_cli.describe.classes import embedding_text, fragment_classes
     from daaam_cli.describe.places import describe_places
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
     from daaam_cli.models.registry import make_describer
@@ -90,7 +93,8 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     image_emb = make_image_embedder(cfg.describe.embedder)
     record = feature_record(text_emb, image_emb).to_dict()
     texts = [d.text for d in descriptions]
-    text_vecs = text_emb.embed(texts) if texts else np.zeros((0, int(text_emb.dim)), np.float32)
+    seen = [embedding_text(d.text, d.class_name) for d in descriptions]
+    text_vecs = text_emb.embed(seen) if texts else np.zeros((0, int(text_emb.dim)), np.float32)
     if int(image_emb.dim) and descriptions:
         image_vecs = image_emb.embed([(reader.get(d.frame_index).rgb, get_mask_of(d)) for d in descriptions])
         feats = fragment_feature(text_vecs, image_vecs)
@@ -118,9 +122,22 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         "frame_index": pa.array([d.frame_index for d in descriptions], pa.int32()),
         "quality": pa.array([d.quality for d in descriptions], pa.float64()),
         "text": pa.array(texts, pa.string()),
+        "class_name": pa.array([d.class_name for d in descriptions], pa.string()),
         "backend": pa.array([step.describer.name] * len(descriptions), pa.string()),
         "feature": pa.array([np.asarray(f, np.float32).tolist() for f in feats], pa.list_(pa.float32())),
     }), header(DESC_FORMAT))
+    votes = step.class_votes
+    write_table(run / layout.DESCRIBE_CLASSES, pa.table({
+        "fragment_id": pa.array([v.fragment_id for v in votes], pa.int32()),
+        "frame_index": pa.array([v.frame_index for v in votes], pa.int32()),
+        "class_id": pa.array([v.class_id for v in votes], pa.int32()),
+        "class_name": pa.array([v.class_name for v in votes], pa.string()),
+        "weight": pa.array([v.weight for v in votes], pa.float64()),
+        "score": pa.array([v.score for v in votes], pa.float64()),
+        "overlap": pa.array([v.overlap for v in votes], pa.float64()),
+    }), TableHeader(CLASS_FORMAT, SCHEMA_VERSION, config_hash=section_hash,
+                    extra={"detector": step.detector_status,
+                           "classes": list(step.detector.classes) if step.detector is not None else []}))
     write_table(run / layout.DESCRIBE_PLACES, pa.table({
         "place_id": pa.array([p.place_id for p in place_desc], pa.int32()),
         "text": pa.array(place_texts, pa.string()),
@@ -141,6 +158,11 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         "places": len(place_desc),
         "describer": step.describer.name,
         "describer_batches": step.queue.stats.batch_sizes,
+        "detector": step.detector_status,
+        "detected_frames": step.detected_frames,
+        "class_votes": len(step.class_votes),
+        "fragments_with_class": sum(f in described for f in fragment_classes(
+            [(v.fragment_id, v.class_id, v.weight) for v in votes], cfg.describe.classes)),
         "feature_models": record,
         "selection": {
             "median_time_ms": round(1e3 * float(np.median([w.time_s for w in step.windows])), 2)
@@ -148,7 +170,8 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
             "max_gap": float(max((w.gap for w in step.windows), default=0.0)),
             "statuses": sorted({w.status for w in step.windows}),
         },
-        "timings_s": {"select_and_describe": round(t_desc - t0, 3), "places": round(t_places - t_desc, 3),
+        "timings_s": {"select_and_describe": round(t_desc - t0, 3), "detect": round(step.detect_s, 3),
+                      "places": round(t_places - t_desc, 3),
                       "embed": round(t_emb - t_places, 3)},
         "window_stats": [vars(w) for w in step.windows],
     }

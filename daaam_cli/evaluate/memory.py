@@ -14,10 +14,17 @@ Protocol (``daaam eval memory``):
   objects.
 - **position error** (m): the matched distances; **first/last-seen error** (s):
   ``|first_seen_s − first visible|``, ``|last_seen_s − last visible|`` of matched pairs.
-- **counting** per class of the considered objects: graph objects whose description
-  mentions the class word (or its plural) before any other ground-truth class word (so
-  "a red mug on the pink table" counts as a mug, not a table) against the number of
-  considered ground-truth objects of that class; accuracy = classes counted exactly.
+- **counting** per class of the considered objects: a graph object counts as the class its
+  detector ``class_name`` names (the simulator's classes map to COCO names where one exists:
+  mug → cup, table → dining table, sofa → couch, monitor → tv, ...; :data:`SIM_TO_COCO`);
+  an object without a class counts as the ground-truth class word its description mentions
+  (or its plural) before any other (so "a red mug on the pink table" counts as a mug, not a
+  table); against the number of considered ground-truth objects of that class; accuracy =
+  classes counted exactly.
+- **classes**: how many graph objects have a class, and for matched objects of a class with
+  a COCO name, how many have that class (``class_accuracy``).
+- **size error** (m): for matched objects, the mean over the three axes of
+  ``|graph box extent − ground-truth size_xyz|``.
 - **retrieval top-k** (paper Table 4 protocol on the scene graph): for each considered
   ground-truth object, ``semantic_search`` with its reference ``description`` over the whole
   graph; a hit at k when its matched graph object is among the first k results (an
@@ -47,6 +54,12 @@ METRIC_SCHEMA_VERSION = 1
 RETRIEVAL_K: tuple[int, ...] = (1, 5, 10)
 _PLURALS = {"box": "boxes", "shelf": "shelves", "person": "people", "bench": "benches", "glass": "glasses"}
 _MAX_TRAJ = 400
+SIM_TO_COCO: dict[str, str] = {
+    "table": "dining table", "chair": "chair", "sofa": "couch", "bed": "bed", "plant": "potted plant",
+    "mug": "cup", "bottle": "bottle", "monitor": "tv", "laptop": "laptop", "book": "book", "vase": "vase",
+    "person": "person",
+}
+"""Simulator class → the COCO-80 name a detector gives it (classes without one: shelf, cabinet, lamp, bin, box)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +73,7 @@ class GroundTruthObject:
     placements_xyz: np.ndarray  # (P, 3) bounding-box centres, world frame, m
     trajectory: np.ndarray  # (T, 4) rows of t_s, x, y, z (empty for objects with placements)
     visible_intervals_s: tuple[tuple[float, float], ...]
+    size_xyz: np.ndarray | None = None  # (3,) world-axis-aligned extent, m (first placement)
 
     @property
     def visible_s(self) -> float:
@@ -110,6 +124,7 @@ def _gt_object(item: Any, index: int, path: Path) -> GroundTruthObject:
         trajectory = np.array([[float(x) for x in row] for row in item.get("trajectory") or []],
                               dtype=np.float64).reshape(-1, 4)
         intervals = tuple((float(a), float(b)) for a, b in item.get("visible_intervals_s") or [])
+        size = None if item.get("size_xyz") is None else np.asarray([float(x) for x in item["size_xyz"]]).reshape(3)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: placements need position_xyz [x, y, z], trajectory rows [t_s, x, y, z] and "
                          f"visible_intervals_s [[start_s, end_s], …] ({type(exc).__name__}: {exc})") from None
@@ -118,7 +133,7 @@ def _gt_object(item: Any, index: int, path: Path) -> GroundTruthObject:
     if len(trajectory):
         trajectory = trajectory[np.argsort(trajectory[:, 0], kind="stable")]
     return GroundTruthObject(item["id"], cls, color, description.strip() or f"a {color} {cls}".replace("  ", " "),
-                             placements, trajectory, intervals)
+                             placements, trajectory, intervals, size)
 
 
 def _graph_candidates(o: ObjectNode) -> tuple[np.ndarray, np.ndarray]:
@@ -201,6 +216,8 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
     last_err: list[float] = []
     rows: list[dict[str, Any]] = []
     colour_hits: list[bool] = []
+    size_err: list[float] = []
+    class_hits: list[bool] = []
     for gi, g in enumerate(considered):
         row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "description": g.description,
                                "visible_s": round(g.visible_s, 3), "graph_id": None}
@@ -216,6 +233,13 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
             texts = [o.description] + [h.description for h in o.history]
             colour_ok = bool(g.color) and any(_class_pattern(g.color).search(t.lower()) for t in texts)
             colour_hits.append(colour_ok)
+            if g.size_xyz is not None and not len(g.trajectory):
+                extent = np.asarray(o.bbox_max_xyz, dtype=np.float64) - np.asarray(o.bbox_min_xyz, dtype=np.float64)
+                size_err.append(float(np.abs(extent - g.size_xyz).mean()))
+                row["size_error_m"] = round(size_err[-1], 4)
+            if g.cls in SIM_TO_COCO:
+                class_hits.append(o.class_name == SIM_TO_COCO[g.cls])
+            row["graph_class"] = o.class_name
             row.update(graph_id=o.id, graph_description=o.description, distance_m=round(d, 4),
                        colour_named=colour_ok,
                        first_seen_error_s=None if fe is None else round(fe, 3),
@@ -224,7 +248,9 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
 
     counting: dict[str, dict[str, Any]] = {}
     all_classes = sorted({g.cls for g in gt_objects})
-    heads = [head_class(o.description, all_classes) for o in objects]
+    coco_to_sim = {c: s for s, c in SIM_TO_COCO.items() if s in all_classes}
+    heads = [coco_to_sim.get(o.class_name or "") if o.class_name else head_class(o.description, all_classes)
+             for o in objects]
     for cls in sorted({g.cls for g in considered}):
         gt_n = sum(1 for g in considered if g.cls == cls)
         pred_n = sum(1 for h in heads if h == cls)
@@ -264,6 +290,10 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
         "first_seen_error_median_s": _stat(first_err, "median"), "first_seen_error_mean_s": _stat(first_err, "mean"),
         "last_seen_error_median_s": _stat(last_err, "median"), "last_seen_error_mean_s": _stat(last_err, "mean"),
         "colour_accuracy": (sum(colour_hits) / len(colour_hits)) if colour_hits else None,
+        "size_error_median_m": _stat(size_err, "median"),
+        "objects_with_class": sum(1 for o in objects if o.class_name),
+        "objects_with_class_share": (sum(1 for o in objects if o.class_name) / n_graph) if n_graph else None,
+        "class_accuracy": (sum(class_hits) / len(class_hits)) if class_hits else None,
         "counting_accuracy": (sum(1 for c in counting.values() if c["correct"]) / len(counting)) if counting else None,
         "counting_mean_abs_error": _stat([float(c["abs_error"]) for c in counting.values()], "mean"),
         **{f"retrieval_top{k}": retrieval[f"top{k}"] for k in retrieval_k},

@@ -15,6 +15,7 @@ import numpy as np
 from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
 from daaam_cli.core.geometry import horizontal_basis
 from daaam_cli.core.scene_graph import SceneGraph
+from daaam_cli.models.detector import COCO_CLASSES
 
 FORMATS = ("json", "graphml", "spark-dsg", "png")
 FILENAMES = {"json": "scene_graph.json", "graphml": "scene_graph.graphml", "spark-dsg": "scene_graph.sparkdsg.json",
@@ -110,12 +111,15 @@ def to_spark_dsg(graph: SceneGraph) -> Any:
     for o in graph.objects:
         attrs = dsg.KhronosObjectAttributes()
         attrs.position = np.asarray(o.position_xyz, dtype=np.float64)
-        attrs.name = o.description[:120]
+        attrs.name = o.class_name or o.description[:120]
+        if o.class_name in COCO_CLASSES:
+            attrs.semantic_label = COCO_CLASSES.index(o.class_name)
         attrs.bounding_box = dsg.BoundingBox(np.asarray(o.bbox_min_xyz, float), np.asarray(o.bbox_max_xyz, float))
         if o.feature is not None:
             attrs.semantic_feature = np.asarray(o.feature, dtype=np.float64).reshape(-1, 1)
         attrs.metadata.set({
             "description": o.description,
+            "class_name": o.class_name, "class_score": o.class_score, "class_votes": dict(o.class_votes),
             "history": [{"description": h.description, "start_s": h.start_s, "end_s": h.end_s} for h in o.history],
             "first_seen_s": o.first_seen_s, "last_seen_s": o.last_seen_s,
             "first_observed_ns": ns(o.first_seen_s), "last_observed_ns": ns(o.last_seen_s),
@@ -216,7 +220,7 @@ def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None =
         ax.scatter(*xy, marker="s" if not o.dynamic else "^", s=22 if o.id in labelled else 8,
                    color="black" if o.id in labelled else "0.45", zorder=4)
         if o.id in labelled:
-            label = " ".join(o.description.split()[:3])
+            label = o.class_name or " ".join(o.description.split()[:3])
             ax.annotate(f"{o.id}: {label}", xy, fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=4)
     ax.set_aspect("equal")
     ax.set_xlabel("m")

@@ -1,6 +1,7 @@
 """The default describer: a factual sentence from pixels and 3D, no model.
 
-"a red box-like object about 0.9 m tall and 0.5 m wide, standing on the floor near the table"
+"a red box-like object about 0.9 m tall and 0.5 m wide, standing on the floor near the table";
+with a class from the detector the class comes first: "a white cup on the dining table, 9 cm tall".
 
 * colour: shading-aware nearest named colour of the (slightly eroded) mask's pixels in
   CIELAB, see :mod:`daaam_cli.models.colors`; a second colour when it holds ≥ 30 %;
@@ -41,6 +42,8 @@ class FragmentAttributes:
     height_above_floor_m: float | None = None
     support: str | None = None
     nearby: list[str] = field(default_factory=list)
+    class_name: str | None = None
+    """What the detector says it is (e.g. 'cup'), or None."""
 
     @property
     def color(self) -> str | None:
@@ -123,7 +126,7 @@ def format_length(m: float) -> str:
 def _the(noun: str) -> str:
     text = noun.strip()
     low = text.lower()
-    if low.startswith(("the ", "a ", "an ", "this ", "that ", "my ")):
+    if low.startswith(("the ", "a ", "an ", "another ", "this ", "that ", "my ", "some ")):
         return text
     return "the " + text
 
@@ -136,7 +139,7 @@ def fragment_attributes(item: DescribeItem, namer: ColorNamer | None = None) -> 
     """Measure colour, shape, size and placement of one fragment."""
     namer = namer or default_namer()
     attrs = FragmentAttributes(height_above_floor_m=item.height_above_floor_m, support=item.support,
-                               nearby=list(item.nearby))
+                               nearby=list(item.nearby), class_name=item.class_name)
     try:
         x0, y0, x1, y1 = mask_bbox(item.mask)
     except ValueError:  # empty mask
@@ -157,8 +160,32 @@ def fragment_attributes(item: DescribeItem, namer: ColorNamer | None = None) -> 
     return attrs
 
 
+def _placement(attrs: FragmentAttributes) -> list[str]:
+    """'on the table', '0.8 m above the floor', 'standing on the floor', ... (possibly empty)."""
+    placement = []
+    support = attrs.support.strip() if attrs.support else None
+    h = attrs.height_above_floor_m
+    if support and support.lower() not in FLOOR_WORDS:
+        placement.append(f"on {_the(support)}")
+        if h is not None and h > ON_FLOOR_MAX_M:
+            placement.append(f"{format_length(h)} above the floor")
+    elif (support and support.lower() in FLOOR_WORDS) or (h is not None and h <= ON_FLOOR_MAX_M):
+        placement.append("lying on the floor" if attrs.shape == "flat" else "standing on the floor")
+    elif h is not None:
+        placement.append(f"{format_length(h)} above the floor")
+    return placement
+
+
+def _near(attrs: FragmentAttributes) -> str | None:
+    near = [n for n in attrs.nearby if n and n.strip()][:2]
+    return "near " + " and ".join(_the(n) for n in near) if near else None
+
+
 def format_description(attrs: FragmentAttributes) -> str:
-    """The sentence for ``attrs``, e.g. 'a red box-like object about 0.9 m tall and 0.5 m wide, ...'."""
+    """The sentence for ``attrs``, e.g. 'a red box-like object about 0.9 m tall and 0.5 m wide, ...',
+    or with a class 'a white cup on the dining table, 9 cm tall'."""
+    if attrs.class_name:
+        return _format_classified(attrs)
     words = []
     if attrs.colors:
         words.append(" and ".join(name for name, _ in attrs.colors))
@@ -174,26 +201,39 @@ def format_description(attrs: FragmentAttributes) -> str:
             text += f" about {format_length(attrs.width_m)} long and {format_length(attrs.height_m)} tall"
         else:
             text += f" about {format_length(attrs.height_m)} tall and {format_length(attrs.width_m)} wide"
-    placement = []
-    support = attrs.support.strip() if attrs.support else None
-    h = attrs.height_above_floor_m
-    if support and support.lower() not in FLOOR_WORDS:
-        placement.append(f"on {_the(support)}")
-        if h is not None and h > ON_FLOOR_MAX_M:
-            placement.append(f"{format_length(h)} above the floor")
-    elif (support and support.lower() in FLOOR_WORDS) or (h is not None and h <= ON_FLOOR_MAX_M):
-        placement.append("lying on the floor" if attrs.shape == "flat" else "standing on the floor")
-    elif h is not None:
-        placement.append(f"{format_length(h)} above the floor")
-    near = [n for n in attrs.nearby if n and n.strip()][:2]
+    placement = _placement(attrs)
+    near = _near(attrs)
     if near:
-        near_text = "near " + " and ".join(_the(n) for n in near)
         if placement:
-            placement[-1] += " " + near_text
+            placement[-1] += " " + near
         else:
-            placement.append(near_text)
+            placement.append(near)
     if placement:
         text += ", " + ", ".join(placement)
+    return text
+
+
+def _format_classified(attrs: FragmentAttributes) -> str:
+    """'a white cup on the dining table, 9 cm tall': class first, then where it is, then its size."""
+    colour = attrs.colors[0][0] if attrs.colors else None
+    head = f"{colour} {attrs.class_name}" if colour else str(attrs.class_name)
+    text = f"{_article(head)} {head}"
+    placement = _placement(attrs)
+    near = _near(attrs)
+    if placement:
+        text += " " + placement[0]
+        if near:
+            text += " " + near
+    elif near:
+        text += " " + near
+    rest = placement[1:] if not attrs.support else []  # "on the table" says enough of its height
+    if attrs.height_m is not None and attrs.width_m is not None:
+        if attrs.shape == "flat":
+            rest.append(f"{format_length(attrs.width_m)} long and {format_length(attrs.depth_m or 0.0)} wide")
+        else:
+            rest.append(f"{format_length(attrs.height_m)} tall")
+    if rest:
+        text += ", " + ", ".join(rest)
     return text
 
 

@@ -71,3 +71,20 @@ class EmbedderConfig:
     batch_size: int = field(default=64, metadata=doc("Texts / images per embedding batch."))
     device: str = field(default="cpu", metadata=doc("Torch device of the embedders."))
     torch_threads: int = field(default=1, metadata=doc("torch.set_num_threads for CPU inference."))
+
+
+@dataclass
+class DetectorConfig:
+    """The object detector that gives fragments a class (COCO-80 by default)."""
+
+    backend: str = field(default="yolox", metadata=doc(
+        "Detector: 'yolox' (YOLOX through cv2.dnn, CPU, weights file 'yolox-nano' by default) or 'none'."))
+    model: str = field(default="yolox-nano", metadata=doc(
+        "Name of the weights in the model registry (`daaam models list`)."))
+    model_path: str | None = field(default=None, metadata=doc(
+        "Explicit weights file; None: look the model up in $DAAAM_MODEL_DIR, then the user cache folder. "
+        "An explicit file that is missing or unreadable is an error; a looked-up one that is absent only warns."))
+    input_size: int = field(default=416, metadata=doc("Network input side, pixels (YOLOX-Nano: 416)."))
+    score_threshold: float = field(default=0.3, metadata=doc(
+        "Keep detections whose objectness × class probability is at least this."))
+    nms_iou: float = field(default=0.45, metadata=doc("Non-maximum suppression IoU threshold (per class)."))

@@ -42,6 +42,7 @@ class DescribeItem:
     * ``support``: what it stands on, e.g. ``"the table"`` or ``"floor"`` (None: unknown).
     * ``nearby``: names of nearby objects, nearest first, e.g. ``["the sofa"]``.
     * ``kind``: ``"object"`` (a fragment) or ``"floor"`` (the floor patch of a place).
+    * ``class_name``: what a detector says it is (a COCO name such as ``"cup"``), or None.
     """
 
     image: np.ndarray
@@ -52,6 +53,7 @@ class DescribeItem:
     support: str | None = None
     nearby: list[str] = field(default_factory=list)
     kind: str = "object"
+    class_name: str | None = None
 
     def __post_init__(self) -> None:
         if self.image.ndim != 3 or self.image.shape[2] != 3:

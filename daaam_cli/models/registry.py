@@ -57,3 +57,29 @@ def make_describer(cfg: Any = None) -> Any:
 
     cfg = cfg or DescriberConfig()
     return lookup(DESCRIBERS, cfg.backend, "describer backend")(cfg)
+
+
+DETECTORS: dict[str, str | Factory] = {
+    "yolox": "daaam_cli.models.yolox_detector:YoloxDetector",
+}
+"""Detector backend name → ``"module:Class"`` (or a registered factory). ``none``: no detector."""
+
+
+def register_detector(name: str, factory: str | Factory) -> None:
+    """Add a detector backend under ``name`` (a ``"module:Class"`` string or a factory)."""
+    DETECTORS[name] = factory
+
+
+def make_detector(cfg: Any = None) -> Any:
+    """Build the :class:`~daaam_cli.models.detector.Detector` that ``cfg.backend`` names; None for ``none``.
+
+    Raises :class:`~daaam_cli.errors.ModelMissingError` when the weights are not found by lookup
+    (callers warn and go on without classes) and :class:`~daaam_cli.errors.ModelFileError` when a
+    file is unreadable or an explicit path is wrong.
+    """
+    from daaam_cli.models.config import DetectorConfig
+
+    cfg = cfg or DetectorConfig()
+    if cfg.backend == "none":
+        return None
+    return lookup(DETECTORS, cfg.backend, "detector backend")(cfg)

@@ -30,6 +30,12 @@ latest of its largest recent fragment.
 
 With the floor known, a *support* merge also joins legs to what they hold up (see
 :func:`support_parents`).
+
+Classes (the detector's votes, :mod:`daaam_cli.describe.classes`): two fragments or groups
+whose votes name different classes never merge, by any of the merges above; when they name
+the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
+cup across a gap in time are described differently, but both are cups). An object's class
+is the class its fragments' summed votes name.
 """
 
 from __future__ import annotations
@@ -42,6 +48,7 @@ import numpy as np
 
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
+from daaam_cli.describe.classes import ClassVoteParams, resolve_class
 
 
 @dataclass
@@ -63,6 +70,7 @@ class FragmentRecord:
     trajectory: list[tuple[float, float, float, float]] = field(default_factory=list)
     points_xyz: np.ndarray | None = None  # (n, 3) world points (the map's 2 cm voxel set), optional
     points_rgb: np.ndarray | None = None  # (n, 3) their colours, 0-255
+    class_weights: dict[str, float] = field(default_factory=dict)  # class name → summed vote weight
 
 
 @dataclass
@@ -101,6 +109,8 @@ class ReconcileParams:
         "Support merge: a leg is at least this many times taller than wide."))
     leg_floor_contact_m: float = field(default=0.06, metadata=doc(
         "Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres."))
+    same_class_cosine_relief: float = field(default=0.15, metadata=doc(
+        "Fragments whose votes name the same class merge with a feature cosine this much below min_cosine."))
     leg_attach_m: float = field(default=0.05, metadata=doc(
         "Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent "
         "is this close; at least half of them must, metres."))
@@ -121,6 +131,25 @@ class MergedObject:
     dynamic: bool
     trajectory: list[tuple[float, float, float, float]]
     description: str = ""  # the current description: the latest of the main fragment (see reconcile)
+    class_weights: dict[str, float] = field(default_factory=dict)  # summed votes of all its fragments
+    class_name: str | None = None
+    class_score: float = 0.0  # the class's share of the votes
+
+
+def class_name_of(weights: dict[str, float], params: ClassVoteParams | None) -> tuple[str, float] | None:
+    """(class name, share) that summed ``weights`` name, or None."""
+    if not weights or params is None:
+        return None
+    names = sorted(weights)
+    found = resolve_class({k: weights[n] for k, n in enumerate(names)}, params)
+    return None if found is None else (names[found[0]], found[1])
+
+
+def _add_weights(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = out.get(k, 0.0) + v
+    return out
 
 
 def box_iou_3d(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> float:
@@ -141,14 +170,19 @@ def merge_intervals(intervals: list[tuple[float, float]], gap_s: float = 0.0) ->
     return [(s, e) for s, e in out]
 
 
-def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams) -> float | None:
+def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams,
+                cp: ClassVoteParams | None = None) -> float | None:
     """Merge score of a pair (higher is better), or None when they must not merge."""
     if a.dynamic or b.dynamic:
         return None
     if a.feature is None or b.feature is None:
         return None
+    ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
+    if ca is not None and cb is not None and ca[0] != cb[0]:
+        return None
+    same_class = ca is not None and cb is not None
     cos = float(a.feature @ b.feature / max(np.linalg.norm(a.feature) * np.linalg.norm(b.feature), 1e-12))
-    if cos < p.min_cosine:
+    if cos < p.min_cosine - (p.same_class_cosine_relief if same_class else 0.0):
         return None
     ea = np.maximum(a.bbox_max_xyz - a.bbox_min_xyz, 1e-3)
     eb = np.maximum(b.bbox_max_xyz - b.bbox_min_xyz, 1e-3)
@@ -179,7 +213,8 @@ def _chroma(rgb: np.ndarray | None) -> np.ndarray | None:
     return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
 
 
-def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams) -> dict[int, int]:
+def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
+                    cp: ClassVoteParams | None = None) -> dict[int, int]:
     """Index of each fragment's part-of parent (see the module docstring); absent when none."""
     from scipy.spatial import cKDTree
 
@@ -205,7 +240,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams) -> dict
             fb = fragments[b]
             if b == a or (len(fb.points_xyz), b) <= (len(fa.points_xyz), a):  # parents are larger
                 continue
-            if _cosine(fa.feature, fb.feature) < p.part_min_cosine:
+            if _cosine(fa.feature, fb.feature) < p.part_min_cosine or _class_conflict(fa, fb, cp):
                 continue
             ca, cb = chroma[a], chroma[b]
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
@@ -222,8 +257,13 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams) -> dict
     return parents
 
 
+def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None) -> bool:
+    ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
+    return ca is not None and cb is not None and ca[0] != cb[0]
+
+
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
-                    p: ReconcileParams) -> dict[int, int]:
+                    p: ReconcileParams, cp: ClassVoteParams | None = None) -> dict[int, int]:
     """Index of each leg's parent (the support merge, see :class:`ReconcileParams`); absent when
     none. A leg stands on the floor, is slender (``leg_max_width_m``, ``leg_min_aspect``), and at
     least half of its top 5 cm lie within ``leg_attach_m`` of a static fragment that is at least
@@ -264,6 +304,8 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
             # wider, and mostly at or above the leg's top (a thin top's median is its underside)
             if width_b < 2.0 * width_a or median_b <= top_a - p.leg_attach_m:
                 continue
+            if _class_conflict(fragments[a], fragments[b], cp):
+                continue
             if b not in trees:
                 trees[b] = cKDTree(geo[b][0])
             d, _ = trees[b].query(tip, distance_upper_bound=p.leg_attach_m)
@@ -276,9 +318,11 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
 
 
 def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None,
-              up_world: np.ndarray | None = None, floor_height_m: float | None = None) -> list[MergedObject]:
+              up_world: np.ndarray | None = None, floor_height_m: float | None = None,
+              class_params: ClassVoteParams | None = None) -> list[MergedObject]:
     """Group fragments into objects (see the module docstring). ``up_world`` and
-    ``floor_height_m`` (the map's floor) enable the support merge."""
+    ``floor_height_m`` (the map's floor) enable the support merge; ``class_params`` (when the
+    fragments carry class votes) say when votes name a class."""
     from scipy.spatial import cKDTree
 
     p = params or ReconcileParams()
@@ -292,6 +336,17 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     parent = list(range(n))
     members: dict[int, list[int]] = {i: [i] for i in range(n)}
     frames: dict[int, np.ndarray] = {i: np.asarray(f.frames) for i, f in enumerate(fragments)}
+    weights: dict[int, dict[str, float]] = {i: dict(f.class_weights) for i, f in enumerate(fragments)}
+
+    def conflict(ra: int, rb: int) -> bool:  # the groups' summed votes name different classes
+        ca, cb = class_name_of(weights[ra], class_params), class_name_of(weights[rb], class_params)
+        return ca is not None and cb is not None and ca[0] != cb[0]
+
+    def join(child: int, root: int) -> None:
+        parent[child] = root
+        members[root].extend(members.pop(child))
+        frames[root] = np.union1d(frames[root], frames.pop(child))
+        weights[root] = _add_weights(weights[root], weights.pop(child))
 
     def find(x: int) -> int:
         while parent[x] != x:
@@ -299,22 +354,20 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             x = parent[x]
         return x
 
-    joins = part_of_parents(fragments, p)
+    joins = part_of_parents(fragments, p, class_params)
     if up_world is not None and floor_height_m is not None:
-        for a, b in support_parents(fragments, up_world, floor_height_m, p).items():
+        for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params).items():
             joins.setdefault(a, b)
     for a, b in sorted(joins.items()):  # part-of: co-visibility allowed
         ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[ra] = rb
-            members[rb].extend(members.pop(ra))
-            frames[rb] = np.union1d(frames[rb], frames.pop(ra))
+        if ra != rb and not conflict(ra, rb):
+            join(ra, rb)
 
     heap: list[tuple[float, int, int]] = []
     for i, j in sorted(tree.query_pairs(radius)):
         if find(i) == find(j):
             continue
-        score = _compatible(fragments[i], fragments[j], p)
+        score = _compatible(fragments[i], fragments[j], p, class_params)
         if score is not None and not np.intersect1d(fragments[i].frames, fragments[j].frames).size:
             heapq.heappush(heap, (-score, i, j))
 
@@ -323,11 +376,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         ri, rj = find(i), find(j)
         if ri == rj:
             continue
-        if np.intersect1d(frames[ri], frames[rj]).size:  # group-level cannot-link
+        if np.intersect1d(frames[ri], frames[rj]).size or conflict(ri, rj):  # group-level cannot-link
             continue
-        parent[rj] = ri
-        members[ri].extend(members.pop(rj))
-        frames[ri] = np.union1d(frames[ri], frames.pop(rj))
+        join(rj, ri)
 
     objects = []
     for root in sorted(members, key=lambda r: min(fragments[k].first_seen_s for k in members[r])):
@@ -348,6 +399,10 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         main = max(recent, key=lambda g: (_surface(g), g.num_observations))
         main_desc = max(main.descriptions, key=lambda d: (d[1], d[2]))[0] if main.descriptions else (
             history[-1][0] if history else "")
+        group_weights: dict[str, float] = {}
+        for g in group:
+            group_weights = _add_weights(group_weights, g.class_weights)
+        named = class_name_of(group_weights, class_params)
         objects.append(MergedObject(
             fragment_ids=[g.fragment_id for g in group],
             centroid_xyz=centroid,
@@ -362,5 +417,8 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             dynamic=any(g.dynamic for g in group),
             trajectory=sorted(row for g in group for row in g.trajectory),
             description=main_desc,
+            class_weights=group_weights,
+            class_name=None if named is None else named[0],
+            class_score=0.0 if named is None else float(named[1]),
         ))
     return objects

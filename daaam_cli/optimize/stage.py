@@ -21,7 +21,9 @@ from daaam_cli.core.config_fields import config_hash
 from daaam_cli.core.geometry import invert_T
 
 FORMAT = "daaam.optimize.objects"
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: class_name, class_score, class_votes
+DYNAMIC_CLASSES = frozenset({"person"})
+"""Classes that move by themselves: such a fragment is dynamic and keeps its trajectory."""
 
 
 def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, float]]:
@@ -37,8 +39,9 @@ def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, fl
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     from daaam_cli.describe import stage as ds
+    from daaam_cli.describe.classes import name_the_class
     from daaam_cli.optimize.factor_graph import Observation, optimize
-    from daaam_cli.optimize.reconcile import FragmentRecord, reconcile
+    from daaam_cli.optimize.reconcile import FragmentRecord, class_name_of, reconcile
 
     run = RunDir(run_path)
     rec = run.require_stage("describe")
@@ -109,6 +112,15 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         d_s = sec(desc.column("window_start_ns").to_pylist())
         d_e = sec(desc.column("window_end_ns").to_pylist())
         d_feat = desc.column("feature").to_pylist()
+        class_weights: dict[int, dict[str, float]] = {}
+        votes_path = run / layout.DESCRIBE_CLASSES
+        if votes_path.exists():  # runs described before classes existed have none
+            votes = read_table(votes_path, ds.CLASS_FORMAT, ds.MAJOR)
+            for fid, name, w in zip(votes.column("fragment_id").to_pylist(), votes.column("class_name").to_pylist(),
+                                    votes.column("weight").to_pylist(), strict=True):
+                cw = class_weights.setdefault(int(fid), {})
+                cw[name] = cw.get(name, 0.0) + float(w)
+        class_params = cfg.describe.classes
         records = []
         for k, fid in enumerate(frag_ids):
             rows = np.flatnonzero(d_frag == fid)
@@ -120,7 +132,13 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             orow = np.flatnonzero(obs_frag == fid)
             t_obs = sec(obs_stamp[orow])
             traj_rows = []
-            if dynamic[k]:
+            named = class_name_of(class_weights.get(int(fid), {}), class_params)
+            if named is not None and named[0] in DYNAMIC_CLASSES and not dynamic[k]:
+                # a person moves: dynamic, with its observed centroids as its trajectory
+                dynamic[k] = True
+                ok = np.isfinite(obs_c[orow]).all(axis=1)
+                traj_rows = [(float(t), *map(float, c)) for t, c in zip(t_obs[ok], obs_c[orow][ok], strict=True)]
+            elif dynamic[k]:
                 ts = frags.column("trajectory_stamp_ns")[k].as_py() or []
                 xyz = np.asarray(frags.column("trajectory_xyz")[k].as_py() or [], dtype=np.float64).reshape(-1, 3)
                 traj_rows = [(float(t), *map(float, p)) for t, p in zip(sec(ts), xyz, strict=True)]
@@ -133,12 +151,13 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 last_seen_s=float(t_obs.max()) if t_obs.size else 0.0,
                 num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows,
                 points_xyz=ds.fragment_points(frags, k),
-                points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3)))
+                points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3),
+                class_weights=class_weights.get(int(fid), {})))
         places_extra = read_header(run / layout.MAP_PLACES).extra
         up = places_extra.get("up_world")
         floor_h = places_extra.get("floor_height_m")
         merged = reconcile(records, oc.reconcile, None if up is None else np.asarray(up, dtype=np.float64),
-                           None if floor_h is None else float(floor_h))
+                           None if floor_h is None else float(floor_h), class_params)
         gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
         t_rec = time.perf_counter()
         objects = [{
@@ -147,7 +166,10 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             "position_xyz": o.centroid_xyz.tolist(),
             "bbox_min_xyz": o.bbox_min_xyz.tolist(),
             "bbox_max_xyz": o.bbox_max_xyz.tolist(),
-            "description": o.description,
+            "description": name_the_class(o.description, o.class_name),
+            "class_name": o.class_name,
+            "class_score": round(o.class_score, 4),
+            "class_votes": {k: round(v, 4) for k, v in sorted(o.class_weights.items())},
             "history": [{"description": t, "start_s": s, "end_s": e} for t, s, e in o.history],
             "observation_timeline": [[s, e] for s, e in o.timeline],
             "first_seen_s": o.first_seen_s,
@@ -166,7 +188,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         write_json_atomic(run / layout.OPTIMIZE_OBJECTS, out)
         summary = {"fragments": int(len(frag_ids)), "objects": len(objects),
                    "merged_fragments": int(len(frag_ids) - len(objects)),
-                   "dynamic_objects": sum(o["dynamic"] for o in objects), "factor_graph": fg_info,
+                   "dynamic_objects": sum(o["dynamic"] for o in objects),
+                   "objects_with_class": sum(o["class_name"] is not None for o in objects), "factor_graph": fg_info,
                    "timings_s": {"factor_graph": round(t_fg - t0, 3), "reconcile": round(t_rec - t_fg, 3)}}
         write_json_atomic(run / layout.OPTIMIZE_SUMMARY, summary)
         return summary

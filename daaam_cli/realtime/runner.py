@@ -276,8 +276,12 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
         for s in dstep.selections:
             s.fragment_id = result.track_to_fragment.get(step.resolve_track(s.fragment_id), -1)
         dstep.selections = [s for s in dstep.selections if s.fragment_id >= 0]
+        for v in dstep.class_votes:
+            v.fragment_id = result.track_to_fragment.get(step.resolve_track(v.fragment_id), -1)
+        dstep.class_votes = [v for v in dstep.class_votes if v.fragment_id >= 0]
     else:
-        dstep = DescribeStep(cfg.describe, lambda i: None, lambda r: None, {})  # type: ignore[arg-type,return-value]
+        dstep = DescribeStep(cfg.describe, lambda i: None, lambda r: None, {},  # type: ignore[arg-type,return-value]
+                             detector_status={"ran": False, "reason": "no window reached the describer"})
 
     def describe_body() -> dict[str, Any]:
         obs = ds.load_map(run)["obs"]

@@ -1,0 +1,138 @@
+"""Object classes from detections: votes of fragment masks for the boxes they overlap (pure).
+
+A fragment's mask in a frame votes for the class of every detection box it overlaps well
+from both sides: the share of the mask inside the box (a mug's mask lies inside the mug's
+box, a table top's only partly inside a mug's box) times the share of the box the mask
+covers (a mug's mask covers little of the dining table's box). A vote weighs
+``score × overlap``. A fragment's (or an object's) class is the class with the largest
+summed weight, when that weight is at least ``min_support`` and at least ``min_share`` of
+all its votes; otherwise it has none.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from daaam_cli.core.config_fields import doc
+
+
+@dataclass
+class ClassVoteParams:
+    """When a mask votes for a box's class, and when votes name a class."""
+
+    min_overlap: float = field(default=0.2, metadata=doc(
+        "A mask votes for a box when (mask share inside the box) × (box share covered by the mask) is at "
+        "least this."))
+    min_support: float = field(default=0.3, metadata=doc(
+        "A class needs at least this summed vote weight (score × overlap) to name a fragment or object."))
+    min_share: float = field(default=0.5, metadata=doc(
+        "... and at least this share of all the class votes it got."))
+
+
+@dataclass(frozen=True)
+class ClassVote:
+    class_id: int
+    weight: float  # score × overlap
+    score: float  # the detection's score
+    overlap: float  # mask share in box × box share covered
+
+
+def mask_votes(mask: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
+               min_overlap: float) -> list[ClassVote]:
+    """Votes of one (H, W) bool mask for the detection boxes (N, 4) pixels it overlaps; one per box
+    at most, best first."""
+    area = int(np.count_nonzero(mask))
+    if area == 0 or len(scores) == 0:
+        return []
+    h, w = mask.shape
+    votes = []
+    for box, cid, score in zip(np.asarray(boxes_xyxy), np.asarray(class_ids), np.asarray(scores), strict=True):
+        x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
+        x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        inside = int(np.count_nonzero(mask[y0:y1, x0:x1]))
+        overlap = (inside / area) * (inside / ((x1 - x0) * (y1 - y0)))
+        if overlap >= min_overlap:
+            votes.append(ClassVote(int(cid), float(score) * overlap, float(score), overlap))
+    return sorted(votes, key=lambda v: -v.weight)
+
+
+def tally(votes: Iterable[tuple[int, float]]) -> dict[int, float]:
+    """Summed weight per class id of (class id, weight) pairs."""
+    out: dict[int, float] = {}
+    for cid, weight in votes:
+        out[int(cid)] = out.get(int(cid), 0.0) + float(weight)
+    return out
+
+
+def resolve_class(weights: Mapping[int, float], params: ClassVoteParams) -> tuple[int, float] | None:
+    """(class id, share of the votes) of the winning class, or None without enough support."""
+    if not weights:
+        return None
+    total = float(sum(weights.values()))
+    cid, best = max(weights.items(), key=lambda kv: (kv[1], -kv[0]))
+    if best < params.min_support or total <= 0 or best / total < params.min_share:
+        return None
+    return int(cid), best / total
+
+
+def fragment_classes(votes: Iterable[tuple[int, int, float]], params: ClassVoteParams) -> dict[int, tuple[int, float]]:
+    """Fragment id → (class id, share) of (fragment id, class id, weight) vote rows, for the
+    fragments whose votes name a class."""
+    by_fragment: dict[int, list[tuple[int, float]]] = {}
+    for fid, cid, weight in votes:
+        by_fragment.setdefault(int(fid), []).append((int(cid), float(weight)))
+    out = {}
+    for fid, rows in by_fragment.items():
+        found = resolve_class(tally(rows), params)
+        if found is not None:
+            out[fid] = found
+    return out
+
+
+SYNONYMS: dict[str, tuple[str, ...]] = {
+    "cup": ("mug",),
+    "tv": ("monitor", "screen", "television"),
+    "couch": ("sofa",),
+    "dining table": ("table",),
+    "potted plant": ("plant",),
+    "cell phone": ("phone",),
+    "laptop": ("computer",),
+    "refrigerator": ("fridge",),
+    "book": ("magazine",),
+    "bottle": ("flask",),
+    "mouse": ("computer mouse",),
+    "remote": ("remote control",),
+    "sink": ("basin",),
+    "person": ("people", "human"),
+}
+"""COCO name → the words people also use for it, seen by the text embedding (search "a mug"
+finds cups)."""
+
+
+def embedding_text(text: str, class_name: str | None) -> str:
+    """What the text embedder sees for a description: the text, and the class's other names."""
+    other = SYNONYMS.get(class_name or "", ())
+    return f"{text} ({', '.join(other)})" if other else text
+
+
+_SHAPES = "flat|thin|tall|long|round|box-like"
+_ATTRIBUTE_HEAD = re.compile(rf"^(a|an) ((?!(?:{_SHAPES}) )[a-z-]+ (?:and [a-z-]+ )?)?(?:(?:{_SHAPES}) )?object\b")
+
+
+def name_the_class(text: str, class_name: str | None) -> str:
+    """An attribute description ('a black object about 0.23 m tall, ...') with the class as its
+    noun ('a black chair about 0.23 m tall, ...'), once the class is known; other texts unchanged."""
+    if not class_name:
+        return text
+    m = _ATTRIBUTE_HEAD.match(text)
+    if m is None:
+        return text
+    head = f"{m.group(2) or ''}{class_name}"
+    article = "an" if head[:1] in "aeiou" else "a"
+    return f"{article} {head}{text[m.end():]}"

@@ -164,10 +164,11 @@ def test_help_lists_every_stage_and_is_fast():
 
 
 def test_unbuilt_command_says_so(daaam, tmp_path):
+    from pathlib import Path
+
     from daaam_cli.cli import main as cli_main
 
-    src = cli_main.__file__
-    text = open(src).read()
+    text = "".join(p.read_text() for p in Path(cli_main.__file__).parent.glob("*.py"))
     unbuilt = [name for name in ("map", "describe", "optimize", "cluster", "export", "run", "realtime")
                if f'_not_built("{name}")' in text]
     for name in unbuilt:

@@ -1,0 +1,173 @@
+"""Pipeline stage commands: ingest, map, describe, optimize, cluster, export, run, realtime."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from daaam_cli.cli.options import GlobalOptions, command
+
+stages_app = typer.Typer()
+
+PIPELINE = "Pipeline stages"
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def ingest(
+    src: Annotated[Path, typer.Argument(help="ROS 1 .bag, ROS 2 bag (folder, .db3, .mcap), MCAP file or dataset folder.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run directory to create or update.")],
+    format: Annotated[Optional[str], typer.Option("--format", help="Force the source format (auto-detected).")] = None,
+    rgb_topic: Annotated[Optional[str], typer.Option("--rgb-topic")] = None,
+    depth_topic: Annotated[Optional[str], typer.Option("--depth-topic")] = None,
+    camera_info_topic: Annotated[Optional[str], typer.Option("--camera-info-topic")] = None,
+    instance_topic: Annotated[Optional[str], typer.Option("--instance-topic",
+                                                          help="Ground-truth instance-id images.")] = None,
+    pose_topic: Annotated[Optional[str], typer.Option("--pose-topic")] = None,
+    world_frame: Annotated[Optional[str], typer.Option("--world-frame")] = None,
+    camera_frame: Annotated[Optional[str], typer.Option("--camera-frame")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after N frames.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Read RGB, depth, intrinsics and poses into RUN/ingest/frames.parquet."""
+    from daaam_cli.cli.summaries import print_ingest_summary
+    from daaam_cli.ingest.stage import run_ingest
+
+    flags = {"format": format, "rgb_topic": rgb_topic, "depth_topic": depth_topic,
+             "camera_info_topic": camera_info_topic, "instance_topic": instance_topic, "pose_topic": pose_topic, "world_frame": world_frame,
+             "camera_frame": camera_frame, "max_frames": max_frames}
+    cfg = opts.load_config_for(out)
+    for key, value in flags.items():  # explicit flags win over config files and --set
+        if value is not None:
+            setattr(cfg.ingest, key, value)
+    outcome = run_ingest(Path(src), Path(out), cfg, force=opts.force)
+    print_ingest_summary(outcome, Path(out))
+
+
+@stages_app.command("map", rich_help_panel=PIPELINE)
+@command
+def map_(
+    run: Annotated[Path, typer.Argument(help="Run directory (after ingest).")],
+    debug_images: Annotated[Optional[int], typer.Option(
+        "--debug-images", help="Write N overlay pictures of fragments and track ids to RUN/map/debug/.")] = None,
+    segmenter: Annotated[Optional[str], typer.Option(
+        "--segmenter", help="geometric (default), oracle (simulator ground truth) or fastsam.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Segment, track and lift fragments to 3D; background volume; traversability places."""
+    from daaam_cli.cli.summaries import print_map_summary
+    from daaam_cli.mapping.stage import run_map
+
+    cfg = opts.load_config_for(run)
+    if segmenter is not None:
+        cfg.map.segmenter.name = segmenter
+    outcome = run_map(Path(run), cfg, force=opts.force, debug_images=debug_images)
+    print_map_summary(outcome, Path(run))
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def describe(
+    run: Annotated[Path, typer.Argument(help="Run directory (after map).")],
+    describer: Annotated[Optional[str], typer.Option(
+        "--describer", help="attributes (default), dam, hf or openai.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Frame selection per window, batched localized captioning, embeddings."""
+    from daaam_cli.cli.summaries import print_describe_summary
+    from daaam_cli.describe.stage import run_describe
+
+    cfg = opts.load_config_for(run)
+    if describer is not None:
+        cfg.describe.describer.backend = describer
+    outcome = run_describe(Path(run), cfg, force=opts.force)
+    print_describe_summary(outcome, Path(run))
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def optimize(run: Annotated[Path, typer.Argument(help="Run directory (after describe).")], *,
+             opts: GlobalOptions) -> None:
+    """Factor-graph optimisation of node positions and reconciliation of fragments."""
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.optimize.stage import run_optimize
+
+    print_stage_result("optimize", run_optimize(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def cluster(run: Annotated[Path, typer.Argument(help="Run directory (after optimize).")], *,
+            opts: GlobalOptions) -> None:
+    """Regions from the places graph, objects to regions, region summaries."""
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.cluster.stage import run_cluster
+
+    print_stage_result("cluster", run_cluster(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def export(
+    run: Annotated[Path, typer.Argument(help="Run directory (after cluster).")],
+    formats: Annotated[Optional[list[str]], typer.Option(
+        "--format", help="json, graphml, spark-dsg, png (repeatable; default: all).")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """Write the scene graph as JSON, GraphML, Spark-DSG and a top-down picture."""
+    from daaam_cli.cli.summaries import print_stage_result
+    from daaam_cli.export.stage import run_export
+
+    split = [f.strip() for item in formats or [] for f in item.split(",") if f.strip()] or None
+    outcome = run_export(Path(run), opts.load_config_for(run), split, force=opts.force)
+    print_stage_result("export", outcome, Path(run))
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def run(
+    src: Annotated[Path, typer.Argument(help="Recording or dataset folder.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")],
+    segmenter: Annotated[Optional[str], typer.Option("--segmenter", help="geometric, oracle or fastsam.")] = None,
+    describer: Annotated[Optional[str], typer.Option("--describer", help="attributes, dam, hf or openai.")] = None,
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """All stages in batch: ingest → map → describe → optimize → cluster → export."""
+    from daaam_cli.batch import run_pipeline
+    from daaam_cli.cli.summaries import PipelineProgress
+
+    cfg = opts.load_config_for(out)
+    if segmenter is not None:
+        cfg.map.segmenter.name = segmenter
+    if describer is not None:
+        cfg.describe.describer.backend = describer
+    with PipelineProgress(Path(out)) as progress:
+        run_pipeline(Path(src), Path(out), cfg, force=opts.force, on_stage=progress.update)
+
+
+@stages_app.command(rich_help_panel=PIPELINE)
+@command
+def realtime(
+    src: Annotated[Path, typer.Argument(help="Recording to replay at its sensor rate.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")],
+    speed: Annotated[float, typer.Option("--speed", help="Replay speed (1 = the recording's own rate).")] = 1.0,
+    on_overrun: Annotated[str, typer.Option(
+        "--on-overrun", help="drop: frames the mapper cannot take are dropped (a live sensor); wait: the replay "
+                             "waits.")] = "drop",
+    *,
+    opts: GlobalOptions,
+) -> None:
+    """All stages chained through in-process queues at the sensor rate."""
+    from daaam_cli.cli.summaries import print_realtime_summary
+    from daaam_cli.realtime.runner import run_realtime
+
+    cfg = opts.load_config_for(out)
+    summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun)
+    print_realtime_summary(summary, Path(out))

@@ -16,6 +16,11 @@ export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 DEMO_OUT ?= demo_out
+# model weights are never part of the repository: use the shared folder beside the checkout when it
+# exists (`daaam models list` says where each file is looked up)
+ifneq ($(wildcard ../shared/models/.),)
+export DAAAM_MODEL_DIR ?= $(abspath ../shared/models)
+endif
 
 .PHONY: install test demo bench lint clean
 

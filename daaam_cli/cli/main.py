@@ -19,6 +19,7 @@ import typer
 from daaam_cli import __version__
 from daaam_cli.cli.config import config_app
 from daaam_cli.cli.evaluate import eval_app
+from daaam_cli.cli.models import models_app
 from daaam_cli.cli.query import query_app
 from daaam_cli.cli.sim import sim_app
 from daaam_cli.cli.stages import stages_app
@@ -37,6 +38,7 @@ app.add_typer(sim_app)
 app.add_typer(query_app)
 app.add_typer(eval_app, name="eval", rich_help_panel="Evaluation")
 app.add_typer(config_app, name="config", rich_help_panel="Utilities")
+app.add_typer(models_app, name="models", rich_help_panel="Utilities")
 
 
 def _not_built(name: str) -> None:

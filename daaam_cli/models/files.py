@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from daaam_cli.errors import ConfigError, ModelFileError, ModelMissingError
 
@@ -91,3 +92,104 @@ def locate(name: str, explicit_path: str | os.PathLike[str] | None = None) -> Pa
     where = ", ".join(str(d) for d in search_dirs())
     raise ModelMissingError(
         f"model '{name}' ({entry.file_name}) not found in {where}; get it with: daaam models fetch {name}")
+
+
+def sha256_of(path: Path, chunk: int = 1 << 20) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+@dataclass
+class Verified:
+    """What :func:`verify` found about one file: ``ok``, and a one-line ``problem`` when not."""
+
+    name: str
+    path: Path | None
+    ok: bool
+    problem: str = ""
+    size_bytes: int = 0
+
+
+def verify(name: str, path: str | os.PathLike[str] | None = None, load: bool = True) -> Verified:
+    """Check the file of model ``name`` (``path``, else the one :func:`locate` finds): its size and
+    sha256 against the registry and, with ``load``, that it loads."""
+    entry = known(name)
+    try:
+        found = locate(name, path)
+    except ModelFileError as exc:
+        return Verified(name, Path(path) if path else None, False, str(exc))
+    size = found.stat().st_size
+    if size != entry.size_bytes:
+        return Verified(name, found, False, f"'{found}' has {size:,} bytes, expected {entry.size_bytes:,} "
+                        "(truncated or another file)", size)
+    digest = sha256_of(found)
+    if digest != entry.sha256:
+        return Verified(name, found, False, f"'{found}' has sha256 {digest[:16]}…, expected {entry.sha256[:16]}… "
+                        "(corrupt or another file)", size)
+    if load and entry.kind == "onnx":
+        from daaam_cli.models.yolox_detector import YoloxDetector
+
+        try:
+            YoloxDetector(found, model=name)
+        except ModelFileError as exc:
+            return Verified(name, found, False, str(exc), size)
+    return Verified(name, found, True, "", size)
+
+
+def fetch(name: str, folder: Path | None = None, progress: bool = True, timeout_s: float = 30.0) -> Path:
+    """Download model ``name`` from its upstream URL into ``folder`` (default: the cache folder),
+    check its sha256 and move it into place atomically. Returns the file's path."""
+    import tempfile
+    import urllib.error
+    import urllib.request
+
+    entry = known(name)
+    folder = Path(folder) if folder else cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / entry.file_name
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{entry.file_name}.", suffix=".part", dir=folder)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "wb") as out:
+            try:
+                response = urllib.request.urlopen(entry.url, timeout=timeout_s)  # noqa: S310 (a fixed https URL)
+            except (urllib.error.URLError, OSError) as exc:
+                reason = getattr(exc, "reason", exc)
+                raise ModelFileError(
+                    f"cannot download model '{name}' from {entry.url} ({reason}); download it yourself and put "
+                    f"{entry.file_name} into {folder} (or into $DAAAM_MODEL_DIR)") from None
+            with response:
+                total = int(response.headers.get("Content-Length") or entry.size_bytes)
+                _copy_with_progress(response, out, total, f"{name} ({entry.file_name})", progress)
+        digest = sha256_of(tmp)
+        if digest != entry.sha256:
+            raise ModelFileError(f"download of model '{name}' from {entry.url} has sha256 {digest[:16]}…, expected "
+                                 f"{entry.sha256[:16]}…; nothing was written to {folder}")
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return target
+
+
+def _copy_with_progress(src: Any, dst: Any, total: int, label: str, progress: bool, chunk: int = 1 << 16) -> None:
+    """Copy a response into a file, with a progress bar on stderr when it is a terminal."""
+    from rich.console import Console
+    from rich.progress import BarColumn, DownloadColumn, Progress, TextColumn, TransferSpeedColumn
+
+    console = Console(stderr=True)
+    if not progress or not console.is_terminal:
+        while block := src.read(chunk):
+            dst.write(block)
+        return
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        while block := src.read(chunk):
+            dst.write(block)
+            bar.advance(task, len(block))

@@ -27,6 +27,9 @@ def object_record(o: ObjectNode) -> dict[str, Any]:
     return {
         "id": o.id,
         "description": o.description,
+        "class_name": o.class_name,
+        "class_score": round(float(o.class_score), 3),
+        "class_votes": {k: round(float(v), 3) for k, v in o.class_votes.items()},
         "history": [{"description": h.description, "start_s": round(h.start_s, 2), "end_s": round(h.end_s, 2)}
                     for h in o.history],
         "position_xyz": [round(float(x), 3) for x in o.position_xyz],

@@ -1,0 +1,272 @@
+"""Object classes: mask/box votes, class resolution, the phrase builder with and without a class,
+class-aware reconciliation, a detected person, and the describe step with and without a detector."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from daaam_cli.describe.classes import (
+    ClassVoteParams,
+    embedding_text,
+    fragment_classes,
+    mask_votes,
+    name_the_class,
+    resolve_class,
+    tally,
+)
+from daaam_cli.models.attribute_describer import FragmentAttributes, format_description
+from daaam_cli.models.detector import COCO_CLASSES, Detections
+from daaam_cli.optimize.reconcile import FragmentRecord, reconcile
+
+CUP, TABLE, CHAIR, PERSON = (COCO_CLASSES.index(n) for n in ("cup", "dining table", "chair", "person"))
+
+
+def _box_mask(h: int, w: int, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    m = np.zeros((h, w), bool)
+    m[y0:y1, x0:x1] = True
+    return m
+
+
+# ------------------------------------------------------------------ votes from masks and boxes
+
+def test_a_mask_votes_for_the_box_it_fills_not_for_the_box_it_sits_in():
+    boxes = np.array([[100, 100, 140, 150], [0, 80, 400, 300]], np.float32)  # a cup on a table
+    ids = np.array([CUP, TABLE])
+    scores = np.array([0.8, 0.9], np.float32)
+    cup = _box_mask(480, 640, 104, 104, 136, 146)
+    votes = mask_votes(cup, boxes, ids, scores, min_overlap=0.2)
+    assert [v.class_id for v in votes] == [CUP]  # its mask covers little of the table's box
+    v = votes[0]
+    inside, area = cup[100:150, 100:140].sum(), cup.sum()
+    assert v.overlap == pytest.approx((inside / area) * (inside / (40 * 50)))
+    assert v.weight == pytest.approx(0.8 * v.overlap)
+
+    top = _box_mask(480, 640, 0, 90, 400, 300) & ~cup  # the table top around the cup
+    assert [v.class_id for v in mask_votes(top, boxes, ids, scores, 0.2)] == [TABLE]
+    # a wall patch reaching only partly into the table's box votes for nothing
+    wall = _box_mask(480, 640, 300, 0, 640, 120)
+    assert mask_votes(wall, boxes, ids, scores, 0.2) == []
+    assert mask_votes(np.zeros((480, 640), bool), boxes, ids, scores, 0.2) == []
+
+
+def test_boxes_outside_the_image_and_empty_detections():
+    mask = _box_mask(100, 100, 0, 0, 10, 10)
+    assert mask_votes(mask, np.array([[-50, -50, -10, -10]], np.float32), np.array([CUP]), np.array([0.9]), 0.1) == []
+    empty = Detections.empty()
+    assert len(empty) == 0 and mask_votes(mask, empty.boxes_xyxy, empty.class_ids, empty.scores, 0.1) == []
+    clipped = mask_votes(mask, np.array([[-5, -5, 10, 10]], np.float32), np.array([CUP]), np.array([0.9]), 0.5)
+    assert clipped and clipped[0].overlap == pytest.approx(1.0)
+
+
+def test_class_resolution_needs_support_and_a_majority():
+    p = ClassVoteParams(min_overlap=0.2, min_support=0.3, min_share=0.5)
+    assert resolve_class({}, p) is None
+    assert resolve_class({CUP: 0.2}, p) is None  # too little support
+    assert resolve_class({CUP: 0.5, TABLE: 0.6}, p) == (TABLE, pytest.approx(0.6 / 1.1))
+    assert resolve_class({CUP: 0.4, TABLE: 0.35, CHAIR: 0.3}, p) is None  # no majority
+    assert tally([(CUP, 0.25), (CUP, 0.25), (TABLE, 0.1)]) == {CUP: 0.5, TABLE: 0.1}
+    rows = [(7, CUP, 0.25), (7, CUP, 0.25), (8, TABLE, 0.1)]
+    assert fragment_classes(rows, p) == {7: (CUP, pytest.approx(1.0))}
+
+
+def test_synonyms_reach_the_embedding_text_and_attribute_texts_take_the_class():
+    assert embedding_text("a white cup on the table, 9 cm tall", "cup") == "a white cup on the table, 9 cm tall (mug)"
+    assert embedding_text("a red object", None) == "a red object"
+    assert "monitor" in embedding_text("a black tv", "tv") and "sofa" in embedding_text("a couch", "couch")
+    assert name_the_class("a black object about 0.23 m tall, 0.64 m above the floor", "chair") == \
+        "a black chair about 0.23 m tall, 0.64 m above the floor"
+    assert name_the_class("a white and red box-like object about 9 cm tall", "cup") == \
+        "a white and red cup about 9 cm tall"
+    assert name_the_class("a flat object", "book") == "a book"
+    assert name_the_class("an object", "umbrella") == "an umbrella"
+    assert name_the_class("A mug of coffee on a desk", "cup") == "A mug of coffee on a desk"  # not ours: kept
+    assert name_the_class("a red object", None) == "a red object"
+
+
+# ------------------------------------------------------------------ the phrase builder, every branch
+
+@pytest.mark.parametrize(("attrs", "expected"), [
+    # with a class: class first, then where, then size
+    (dict(colors=[("white", 0.9)], class_name="cup", height_m=0.09, width_m=0.08, depth_m=0.08,
+          support="the dining table", height_above_floor_m=0.76),
+     "a white cup on the dining table, 9 cm tall"),
+    (dict(colors=[("white", 0.9)], class_name="cup", height_m=0.09, width_m=0.08, support="another object",
+          height_above_floor_m=0.76),
+     "a white cup on another object, 9 cm tall"),
+    (dict(colors=[("brown", 0.7)], class_name="chair", height_m=0.9, width_m=0.45, support="the floor",
+          height_above_floor_m=0.0),
+     "a brown chair standing on the floor, 0.9 m tall"),
+    (dict(colors=[("orange", 0.7)], class_name="book", shape="flat", height_m=0.02, width_m=0.3, depth_m=0.21,
+          height_above_floor_m=0.0),
+     "an orange book lying on the floor, 0.3 m long and 0.21 m wide"),
+    (dict(class_name="tv", height_m=0.5, width_m=0.9, height_above_floor_m=1.4, nearby=["sofa"]),
+     "a tv 1.4 m above the floor near the sofa, 0.5 m tall"),
+    (dict(colors=[("black", 0.9)], class_name="keyboard"), "a black keyboard"),
+    # without a class: the attribute sentence
+    (dict(colors=[("beige", 0.9)], shape="tall", height_m=0.3, width_m=0.11, height_above_floor_m=0.43),
+     "a beige tall object about 0.3 m tall and 0.11 m wide, 0.43 m above the floor"),
+    (dict(colors=[("brown", 0.9)], height_m=0.08, width_m=0.2, support="another object", height_above_floor_m=0.8),
+     "a brown object about 8 cm tall and 0.2 m wide, on another object, 0.8 m above the floor"),
+    (dict(colors=[("red", 0.9)], shape="box-like", height_m=0.9, width_m=0.5, support="floor",
+          height_above_floor_m=0.0, nearby=["table"]),
+     "a red box-like object about 0.9 m tall and 0.5 m wide, standing on the floor near the table"),
+    (dict(colors=[("gray", 0.9)], shape="flat", height_m=0.01, width_m=1.0, depth_m=0.5, height_above_floor_m=0.0),
+     "a gray flat object about 1.0 m long and 0.5 m wide, lying on the floor"),
+    (dict(colors=[("green", 0.9)], shape="long", height_m=0.1, width_m=1.2), "a green long object about 1.2 m long and "
+     "0.1 m tall"),
+    (dict(nearby=["the lamp"]), "an object, near the lamp"),
+])
+def test_phrase_builder(attrs, expected):
+    assert format_description(FragmentAttributes(**attrs)) == expected
+
+
+def test_no_phrase_says_on_the_another_object():
+    for cls in (None, "cup"):
+        text = format_description(FragmentAttributes(class_name=cls, support="another object",
+                                                     height_above_floor_m=0.5))
+        assert "the another" not in text and "on another object" in text
+
+
+# ------------------------------------------------------------------ class-aware reconciliation
+
+def _record(fid, centre, size, frames, feature, classes=None, dynamic=False):
+    c = np.asarray(centre, float)
+    half = np.asarray(size, float) / 2
+    return FragmentRecord(fid, c, c - half, c + half, np.asarray(frames), np.asarray(feature, float),
+                          descriptions=[(f"fragment {fid}", float(frames[0]), float(frames[-1]))],
+                          timeline=[(float(frames[0]), float(frames[-1]))], first_seen_s=float(frames[0]),
+                          last_seen_s=float(frames[-1]), num_observations=len(frames), dynamic=dynamic,
+                          class_weights=dict(classes or {}))
+
+
+def test_confident_different_classes_never_merge_and_the_same_class_helps():
+    cp = ClassVoteParams()
+    f = np.array([1.0, 0.0, 0.0])
+    near = np.array([0.9, 0.436, 0.0])  # cosine 0.9
+    # same place, agreeing features, seen at different times: merge without classes ...
+    a = _record(0, [0, 0, 0.8], [0.1, 0.1, 0.1], [0, 1, 2], f)
+    b = _record(1, [0.02, 0, 0.8], [0.1, 0.1, 0.1], [50, 51], near)
+    assert len(reconcile([a, b], class_params=cp)) == 1
+    # ... but never when their votes name different classes
+    a.class_weights, b.class_weights = {"cup": 1.0}, {"bowl": 1.0}
+    objects = reconcile([a, b], class_params=cp)
+    assert len(objects) == 2 and {o.class_name for o in objects} == {"cup", "bowl"}
+    # a cosine below min_cosine merges when both are the same class (two looks of one cup)
+    weak = np.array([0.5, 0.866, 0.0])  # cosine 0.5 < 0.55
+    b2 = _record(1, [0.02, 0, 0.8], [0.1, 0.1, 0.1], [50, 51], weak, {"cup": 0.8})
+    a.class_weights = {"cup": 1.0}
+    merged = reconcile([a, b2], class_params=cp)
+    assert len(merged) == 1 and merged[0].class_name == "cup" and merged[0].class_weights == {"cup": 1.8}
+    assert merged[0].class_score == pytest.approx(1.0)
+    b2.class_weights = {}
+    assert len(reconcile([a, b2], class_params=cp)) == 2  # without the shared class it stays apart
+
+
+def test_part_of_merge_respects_classes():
+    rng = np.random.default_rng(1)
+    top = rng.uniform([-0.5, -0.5, 0.74], [0.5, 0.5, 0.76], size=(4000, 3))
+    mug = rng.uniform([-0.04, -0.04, 0.74], [0.04, 0.04, 0.76], size=(80, 3))  # flat patch inside the top
+    f = np.array([1.0, 0.0, 0.0])
+
+    def rec(fid, pts, classes):
+        r = _record(fid, pts.mean(0), pts.max(0) - pts.min(0), [0, 1, 2], f, classes)
+        r.bbox_min_xyz, r.bbox_max_xyz = pts.min(0), pts.max(0)
+        r.points_xyz, r.points_rgb = pts, np.full((len(pts), 3), 120, np.uint8)
+        return r
+
+    assert len(reconcile([rec(0, top, {}), rec(1, mug, {})], class_params=ClassVoteParams())) == 1
+    objs = reconcile([rec(0, top, {"dining table": 2.0}), rec(1, mug, {"cup": 1.0})], class_params=ClassVoteParams())
+    assert sorted(o.class_name for o in objs) == ["cup", "dining table"]
+
+
+# ------------------------------------------------------------------ the describe step
+
+class _StubDetector:
+    """Synthetic detections: a person box over the left half of every frame."""
+
+    name = "stub"
+    classes = COCO_CLASSES
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def detect(self, image_rgb):
+        self.calls += 1
+        h, w = image_rgb.shape[:2]
+        return Detections(np.array([[0, 0, w / 2, h]], np.float32), np.array([PERSON], np.int32),
+                          np.array([0.9], np.float32))
+
+
+def _window_step(detector, detector_status=None):
+    from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
+    from daaam_cli.describe.config import DescribeConfig
+    from daaam_cli.describe.context import FragmentGeometry
+    from daaam_cli.describe.pipeline import DescribeStep
+    from daaam_cli.describe.windows import WindowProblem
+
+    h, w = 60, 80
+    K = CameraIntrinsics(fx=50.0, fy=50.0, cx=40.0, cy=30.0, width=w, height=h)
+    frames = {i: RGBDFrame(index=i, stamp_ns=i * 10**8, rgb=np.full((h, w, 3), 128, np.uint8),
+                           depth_m=np.ones((h, w), np.float32), intrinsics=K, T_world_cam=np.eye(4))
+              for i in range(3)}
+    masks = {0: _box_mask(h, w, 2, 2, 38, 58), 1: _box_mask(h, w, 50, 10, 70, 30)}  # rows 0/1: fragment 10 / 11
+    obs_row = np.array([[0, 1]] * 3)
+    problem = WindowProblem(window_index=0, frame_indices=np.arange(3), fragment_ids=np.array([10, 11]),
+                            visible=np.ones((3, 2), bool), quality=np.array([[0.9, 0.9], [0.5, 0.5], [0.4, 0.4]]),
+                            obs_row=obs_row)
+    geo = {fid: FragmentGeometry(np.array([0.4, 0.3, 1.7]), 0.0, 1.7, np.zeros(2), np.ones(2), np.zeros(3))
+           for fid in (10, 11)}
+    kwargs = {"detector": detector}
+    if detector_status is not None:
+        kwargs["detector_status"] = detector_status
+    step = DescribeStep(DescribeConfig(), frames.__getitem__, masks.__getitem__, geo, **kwargs)
+    step.window(problem, 0, 2 * 10**8)
+    return step
+
+
+def test_describe_step_votes_on_selected_frames_and_names_the_class():
+    pytest.importorskip("highspy")
+    det = _StubDetector()
+    step = _window_step(det, {"ran": True, "backend": "stub"})
+    descriptions = step.finish()
+    assert det.calls >= 1 and step.detected_frames == det.calls
+    assert {v.fragment_id for v in step.class_votes} == {10}  # only the mask inside the person's box
+    assert step.class_of(10) == "person" and step.class_of(11) is None
+    by_fragment = {d.fragment_id: d for d in descriptions}
+    assert by_fragment[10].class_name == "person" and by_fragment[10].text.startswith("a gray person")
+    assert by_fragment[11].class_name is None and "object" in by_fragment[11].text
+
+
+def test_no_detector_weights_warns_once_and_the_step_goes_on(monkeypatch, tmp_path, caplog):
+    from daaam_cli.describe.pipeline import load_detector
+    from daaam_cli.models.config import DetectorConfig
+
+    monkeypatch.setenv("DAAAM_MODEL_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    with caplog.at_level(logging.WARNING):
+        detector, status = load_detector(DetectorConfig())
+    assert detector is None and status["ran"] is False
+    assert "daaam models fetch yolox-nano" in status["reason"]
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "yolox-nano" in warnings[0].getMessage()
+    pytest.importorskip("highspy")
+    step = _window_step(None, status)
+    assert step.class_votes == [] and all(d.class_name is None for d in step.finish())
+
+
+def test_an_explicit_bad_model_file_is_an_error(tmp_path):
+    from daaam_cli.describe.pipeline import load_detector
+    from daaam_cli.errors import ModelFileError
+    from daaam_cli.models.config import DetectorConfig
+
+    bad = tmp_path / "yolox_nano.onnx"
+    bad.write_bytes(b"\x08\x07not an onnx model")
+    with pytest.raises(ModelFileError, match="yolox_nano.onnx") as err:
+        load_detector(DetectorConfig(model_path=str(bad)))
+    assert "\n" not in str(err.value)
+    with pytest.raises(ModelFileError, match="does not exist"):
+        load_detector(DetectorConfig(model_path=str(tmp_path / "absent.onnx")))
+    assert load_detector(DetectorConfig(backend="none"))[0] is None

@@ -8,7 +8,7 @@ import logging
 import numpy as np
 import pytest
 
-from daaam_cli.describe.classes import (
+from daaam_cli.core.classes import (
     ClassVoteParams,
     embedding_text,
     fragment_classes,
@@ -241,8 +241,8 @@ def test_describe_step_votes_on_selected_frames_and_names_the_class():
 
 
 def test_no_detector_weights_warns_once_and_the_step_goes_on(monkeypatch, tmp_path, caplog):
-    from daaam_cli.describe.pipeline import load_detector
     from daaam_cli.models.config import DetectorConfig
+    from daaam_cli.models.registry import load_detector
 
     monkeypatch.setenv("DAAAM_MODEL_DIR", str(tmp_path / "empty"))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
@@ -258,9 +258,9 @@ def test_no_detector_weights_warns_once_and_the_step_goes_on(monkeypatch, tmp_pa
 
 
 def test_an_explicit_bad_model_file_is_an_error(tmp_path):
-    from daaam_cli.describe.pipeline import load_detector
     from daaam_cli.errors import ModelFileError
     from daaam_cli.models.config import DetectorConfig
+    from daaam_cli.models.registry import load_detector
 
     bad = tmp_path / "yolox_nano.onnx"
     bad.write_bytes(b"\x08\x07not an onnx model")
@@ -270,3 +270,18 @@ def test_an_explicit_bad_model_file_is_an_error(tmp_path):
     with pytest.raises(ModelFileError, match="does not exist"):
         load_detector(DetectorConfig(model_path=str(tmp_path / "absent.onnx")))
     assert load_detector(DetectorConfig(backend="none"))[0] is None
+
+
+def test_sizes_come_from_the_objects_own_points_not_a_leaked_blob():
+    from daaam_cli.describe.context import fragment_geometry, main_cluster
+
+    rng = np.random.default_rng(3)
+    mug = rng.uniform([0, 0, 0.76], [0.08, 0.08, 0.86], size=(600, 3))  # on a table top at 0.76 m
+    leak = rng.uniform([0.3, 0.0, 0.0], [0.35, 0.05, 0.05], size=(120, 3))  # a blob on the floor behind it
+    kept = main_cluster(np.vstack([mug, leak]))
+    assert len(kept) == 600
+    g = fragment_geometry(np.vstack([mug, leak]), mug.mean(0), np.eye(3), 0.0)
+    assert g.size_xyz_m[2] == pytest.approx(0.1, abs=0.01) and g.bottom_m > 0.7
+    # two halves of one object, neither a clear main cluster: all points count
+    halves = np.vstack([mug, mug + [0.5, 0, 0]])
+    assert len(main_cluster(halves)) == len(halves)

@@ -31,6 +31,8 @@ MAP_BACKGROUND_MESH = "map/background_mesh.ply"
 MAP_TRAJECTORY = "map/trajectory.parquet"
 MAP_TRAVERSABILITY_PNG = "map/traversability.png"
 MAP_TRAVERSABILITY_NPZ = "map/traversability.npz"
+MAP_CLASS_VOTES = "map/class_votes.parquet"
+MAP_BOX_GROUPS = "map/box_groups.parquet"
 MAP_SUMMARY = "map/summary.json"
 MAP_DEBUG_DIR = "map/debug"
 

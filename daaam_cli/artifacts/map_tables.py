@@ -18,7 +18,8 @@ from daaam_cli.errors import ArtifactError
 OBS_FORMAT, FRAG_FORMAT, PLACES_FORMAT, EDGES_FORMAT, TRAJ_FORMAT = (
     "daaam.map.observations", "daaam.map.fragments", "daaam.map.places", "daaam.map.place_edges",
     "daaam.map.trajectory")
-SCHEMA_VERSION = "1.1"  # 1.1: place_edges via / length_m
+CLASS_VOTES_FORMAT, BOX_GROUPS_FORMAT = "daaam.map.class_votes", "daaam.map.box_groups"
+SCHEMA_VERSION = "1.2"  # 1.1: place_edges via / length_m; 1.2: class_votes, box_groups
 MAJOR = 1
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from daaam_cli.core.classes import ClassVoteParams
 from daaam_cli.core.config_fields import doc
-from daaam_cli.describe.classes import ClassVoteParams
 from daaam_cli.models.config import DescriberConfig, DetectorConfig, EmbedderConfig
 
 

@@ -35,10 +35,37 @@ class FragmentGeometry:
     centroid_xyz: np.ndarray
 
 
+def main_cluster(points_xyz: np.ndarray, voxel_m: float = 0.03, min_share: float = 0.6) -> np.ndarray:
+    """The points of the largest 26-connected cluster of ``voxel_m`` voxels, when it holds at least
+    ``min_share`` of them (a blob that leaked off the object, or depth bleeding at its silhouette,
+    is not part of its size); otherwise all points."""
+    from scipy import ndimage
+
+    pts = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
+    if len(pts) < 20:
+        return pts
+    ijk = np.floor((pts - pts.min(axis=0)) / voxel_m).astype(np.int64)
+    shape = ijk.max(axis=0) + 1
+    if int(np.prod(shape)) > 8_000_000:  # a huge sparse fragment: not worth a dense grid
+        return pts
+    grid = np.zeros(shape, bool)
+    grid[tuple(ijk.T)] = True
+    labels, n = ndimage.label(grid, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        return pts
+    point_label = labels[tuple(ijk.T)]
+    counts = np.bincount(point_label, minlength=n + 1)
+    best = int(np.argmax(counts[1:])) + 1
+    if counts[best] < min_share * len(pts):
+        return pts
+    return pts[point_label == best]
+
+
 def fragment_geometry(points_xyz: np.ndarray, centroid_xyz: np.ndarray, R_align: np.ndarray,
                       floor_height_m: float) -> FragmentGeometry:
-    """Robust (2–98 %) extent of a fragment's points in the gravity-aligned frame."""
-    pts = np.asarray(points_xyz, dtype=np.float64).reshape(-1, 3)
+    """Robust (2–98 %) extent of a fragment's own points (its main cluster, :func:`main_cluster`)
+    in the gravity-aligned frame."""
+    pts = main_cluster(points_xyz)
     if len(pts) == 0:
         pts = np.asarray(centroid_xyz, dtype=np.float64).reshape(1, 3)
     a = pts @ R_align.T

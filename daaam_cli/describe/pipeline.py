@@ -2,7 +2,7 @@
 
 Per window (paper §3B–C): visibility and quality matrices → frame selection (eq. 1, 2) →
 the detector on every selected frame, each fragment visible there voting for the classes of
-the boxes its mask overlaps (:mod:`daaam_cli.describe.classes`) → each fragment's mask in its
+the boxes its mask overlaps (:mod:`daaam_cli.core.classes`) → each fragment's mask in its
 selected frame goes to the batching describer queue, with the class its votes name so far. Results
 come back in submission order with their (window, fragment, frame) keys; descriptions are
 embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as windows close.
@@ -10,24 +10,21 @@ embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as wi
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from daaam_cli.core.classes import mask_votes, name_the_class, resolve_class
 from daaam_cli.core.types import RGBDFrame
-from daaam_cli.describe.classes import mask_votes, name_the_class, resolve_class
 from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
 from daaam_cli.describe.frame_selection import FrameSelection, select_frames
 from daaam_cli.describe.windows import WindowProblem
-from daaam_cli.errors import ModelMissingError
 from daaam_cli.models.describer import DescribeItem, DescribeQueue
-from daaam_cli.models.registry import make_describer, make_detector
-
-log = logging.getLogger(__name__)
+from daaam_cli.models.detector import COCO_CLASSES
+from daaam_cli.models.registry import load_detector, make_describer
 
 
 @dataclass
@@ -86,6 +83,7 @@ class DescribeStep:
     class_votes: list[ClassVoteRow] = field(default_factory=list)
     detector: Any = None  # a Detector, or None (no detector: no classes)
     detector_status: dict[str, Any] = field(default_factory=dict)
+    prior_votes: dict[int, dict[int, float]] = field(default_factory=dict)  # fragment → class id → weight (map's)
 
     def __post_init__(self) -> None:
         self.describer = make_describer(self.cfg.describer)
@@ -94,7 +92,8 @@ class DescribeStep:
             self.detector, self.detector_status = load_detector(self.cfg.detector)
         self.detect_s = 0.0
         self.detected_frames = 0
-        self._weights: dict[int, dict[int, float]] = {}  # fragment id → class id → summed vote weight
+        # fragment id → class id → summed vote weight (the map's detector, then this step's)
+        self._weights: dict[int, dict[int, float]] = {f: dict(w) for f, w in self.prior_votes.items()}
         self.set_geometry(self.geometry)
         # queue key → (fragment, window, window start ns, window end ns, frame, quality, class)
         self._meta: dict[int, tuple[int, int, int, int, int, float, str | None]] = {}
@@ -112,7 +111,7 @@ class DescribeStep:
     def class_of(self, fragment_id: int) -> str | None:
         """The class the fragment's votes name so far, or None."""
         found = resolve_class(self._weights.get(fragment_id, {}), self.cfg.classes)
-        return None if found is None or self.detector is None else self.detector.classes[found[0]]
+        return None if found is None else COCO_CLASSES[found[0]]
 
     def _support(self, fragment_id: int) -> str | None:
         j = self._supporter.get(fragment_id)
@@ -194,20 +193,6 @@ class DescribeStep:
                 if d.class_name is not None:
                     d.text = name_the_class(d.text, d.class_name)
         return self.descriptions
-
-
-def load_detector(cfg: Any) -> tuple[Any, dict[str, Any]]:
-    """(detector or None, status for the stage summary and ``run.json``). Weights that are not
-    found by lookup (or unreadable there) warn once and give no detector; an explicit bad file is an error."""
-    if cfg.backend == "none":
-        return None, {"ran": False, "reason": "detector.backend is 'none'"}
-    try:
-        detector = make_detector(cfg)
-    except ModelMissingError as exc:
-        log.warning("no object classes: %s", exc)
-        return None, {"ran": False, "backend": cfg.backend, "model": cfg.model, "reason": str(exc)}
-    return detector, {"ran": True, "backend": cfg.backend, "model": cfg.model,
-                      "model_path": str(getattr(detector, "path", "") or "")}
 
 
 def majority_vote(texts: list[str], weights: list[float] | None = None) -> str:

@@ -67,7 +67,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     """
     import pyarrow as pa
 
-    from daaam_cli.describe.classes import embedding_text, fragment_classes
+    from daaam_cli.core.classes import embedding_text, fragment_classes
     from daaam_cli.describe.places import describe_places
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
     from daaam_cli.models.registry import make_describer
@@ -213,7 +213,13 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
 
         traj_frames = _col(m["traj"], "frame_index")
         traj_stamps = _col(m["traj"], "stamp_ns")
-        step = DescribeStep(cfg.describe, reader.get, get_mask, geometry)
+        prior: dict[int, dict[int, float]] = {}
+        if (run / layout.MAP_CLASS_VOTES).exists():  # the map's detector voted already
+            mv = read_table(run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR)
+            for fid, cid, w in zip(mv.column("fragment_id").to_pylist(), mv.column("class_id").to_pylist(),
+                                   mv.column("weight").to_pylist(), strict=True):
+                prior.setdefault(int(fid), {})[int(cid)] = prior.get(int(fid), {}).get(int(cid), 0.0) + float(w)
+        step = DescribeStep(cfg.describe, reader.get, get_mask, geometry, prior_votes=prior)
         num_frames = int(traj_frames.max()) + 1 if len(traj_frames) else 0
         for w, (start, stop) in enumerate(window_bounds(num_frames, cfg.describe.window_frames)):
             problem = build_window(w, start, stop, obs_frame, obs_frag, obs_box, obs_area, size_wh,

@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from daaam_cli.core.classes import mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
+from daaam_cli.mapping.detections import box_groups, guide_segments
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
@@ -24,7 +26,7 @@ from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
 from daaam_cli.mapping.views import DepthView, in_view, make_view, seen_through_votes
 
-SUBSTAGES = ("segment", "track", "lift", "integrate", "freespace", "finalize", "places")
+SUBSTAGES = ("segment", "detect", "track", "lift", "integrate", "freespace", "finalize", "places")
 
 
 @dataclass
@@ -61,6 +63,12 @@ class MapResult:
     tracker_counts: dict[str, int]
     frames_without_depth: int
     floor_fragments_dropped: int = 0
+    # (fragment id, frame index, class id, weight, score, overlap) from the map's detector
+    class_votes: list[tuple[int, int, int, float, float, float]] = field(default_factory=list)
+    box_groups: list[tuple[int, int, list[int]]] = field(default_factory=list)  # (frame, class id, fragment ids)
+    detector_status: dict[str, Any] = field(default_factory=dict)
+    detector_classes: tuple[str, ...] = ()
+    guide_counts: dict[str, int] = field(default_factory=dict)
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
@@ -121,6 +129,16 @@ class MapStep:
         self._count = 0
         self.frames_without_depth = 0
         self.merged: dict[int, int] = {}  # track id → the track it was folded into
+        det = self.cfg.detector
+        self.detector: Any = None
+        self.detector_status: dict[str, Any] = {"ran": False, "reason": "map.detector.every_n_frames is 0"}
+        if det.every_n_frames > 0:
+            from daaam_cli.models.registry import load_detector
+
+            self.detector, self.detector_status = load_detector(det)
+        self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
+        self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
+        self.guide_counts = {"frames": 0, "split": 0, "carved": 0}
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -137,8 +155,19 @@ class MapStep:
             self.frames_without_depth += 1
         segments = self.segmenter.segment(frame) if valid else []
         t = self._tick("segment", t)
+        dets = None
+        if self.detector is not None and self._count % self.cfg.detector.every_n_frames == 0:
+            dets = self.detector.detect(frame.rgb)
+            segments, counts = guide_segments(segments, frame.rgb, dets.boxes_xyxy, dets.class_ids,
+                                              self.cfg.detector)
+            self.guide_counts["frames"] += 1
+            for k, v in counts.items():
+                self.guide_counts[k] += v
+            t = self._tick("detect", t)
         tracked = self.tracker.step(frame, segments)
         self._fold_duplicates()
+        if dets is not None and len(dets):
+            self._vote(frame.index, tracked, dets)
         t = self._tick("track", t)
         rows = []
         exclude = np.zeros(frame.depth_m.shape, bool)
@@ -165,6 +194,16 @@ class MapStep:
         self._views.append(make_view(frame))
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
+
+    def _vote(self, frame_index: int, tracked: list[TrackedSegment], dets: Any) -> None:
+        """Class votes of the tracked masks, and the groups of tracks inside one box."""
+        dc = self.cfg.detector
+        masks = {ts.track_id: ts.segment.mask for ts in tracked}
+        for tid, mask in masks.items():
+            for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap):
+                self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
+        for cid, members in box_groups(masks, dets.boxes_xyxy, dets.class_ids, dc.group_min_inside):
+            self.box_groups.append((frame_index, cid, members))
 
     def _fold_duplicates(self) -> None:
         """Tracks the tracker merged as duplicates of one object: move their observations over."""
@@ -211,6 +250,19 @@ class MapStep:
                            dict(self.timings_ms), dict(vars(self.tracker.counts)),
                            self.frames_without_depth)
         result.floor_fragments_dropped = dropped
+
+        def fragment_of(track_id: int) -> int:
+            return track_to_fragment.get(self.resolve_track(track_id), -1)
+
+        result.class_votes = [(fragment_of(tid), *rest) for tid, *rest in self.class_votes  # type: ignore[misc]
+                              if fragment_of(tid) >= 0]
+        for frame_index, cid, members in self.box_groups:
+            fids = sorted({fragment_of(tid) for tid in members} - {-1})
+            if len(fids) >= 2:
+                result.box_groups.append((frame_index, cid, fids))
+        result.detector_status = self.detector_status
+        result.detector_classes = tuple(self.detector.classes) if self.detector is not None else ()
+        result.guide_counts = dict(self.guide_counts)
         return result
 
     def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:

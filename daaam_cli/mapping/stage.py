@@ -17,7 +17,8 @@ from daaam_cli.core.config_fields import config_hash
 from daaam_cli.errors import InputError
 
 OUTPUTS = [layout.MAP_OBSERVATIONS, layout.MAP_FRAGMENTS, layout.MAP_PLACES, layout.MAP_PLACE_EDGES,
-           layout.MAP_BACKGROUND_MESH, layout.MAP_TRAJECTORY, layout.MAP_SUMMARY]
+           layout.MAP_BACKGROUND_MESH, layout.MAP_TRAJECTORY, layout.MAP_CLASS_VOTES, layout.MAP_BOX_GROUPS,
+           layout.MAP_SUMMARY]
 
 
 def _header(fmt: str, cfg_hash: str, extra: dict[str, Any] | None = None) -> TableHeader:
@@ -102,6 +103,25 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         if not o3d.io.write_triangle_mesh(str(ply), mesh):
             raise InputError(f"could not write the background mesh to '{run / layout.MAP_BACKGROUND_MESH}'")
         ply.replace(tmp)
+    names = result.detector_classes
+    extra = {"detector": result.detector_status, "classes": list(names)}
+    votes = result.class_votes
+    write_table(run / layout.MAP_CLASS_VOTES, pa.table({
+        "fragment_id": pa.array([v[0] for v in votes], pa.int32()),
+        "frame_index": pa.array([v[1] for v in votes], pa.int32()),
+        "class_id": pa.array([v[2] for v in votes], pa.int32()),
+        "class_name": pa.array([names[v[2]] for v in votes], pa.string()),
+        "weight": pa.array([v[3] for v in votes], pa.float64()),
+        "score": pa.array([v[4] for v in votes], pa.float64()),
+        "overlap": pa.array([v[5] for v in votes], pa.float64()),
+    }), _header(mt.CLASS_VOTES_FORMAT, cfg_hash, extra))
+    groups = result.box_groups
+    write_table(run / layout.MAP_BOX_GROUPS, pa.table({
+        "frame_index": pa.array([g[0] for g in groups], pa.int32()),
+        "class_id": pa.array([g[1] for g in groups], pa.int32()),
+        "class_name": pa.array([names[g[1]] for g in groups], pa.string()),
+        "fragment_ids": pa.array([g[2] for g in groups], pa.list_(pa.int32())),
+    }), _header(mt.BOX_GROUPS_FORMAT, cfg_hash, extra))
     timings = {k: {"median_ms": round(float(np.median(v)), 3), "total_s": round(float(np.sum(v)) / 1e3, 3),
                    "count": len(v)}
                for k, v in result.timings_ms.items() if v}
@@ -129,6 +149,8 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "background_vertices": len(mesh.vertices),
         "background_triangles": len(mesh.triangles),
         "tracker": result.tracker_counts,
+        "detector": {**result.detector_status, **result.guide_counts, "class_votes": len(votes),
+                     "box_groups": len(groups)},
         "timings": timings,
         "note": pr.note,
     }

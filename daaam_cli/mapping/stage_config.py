@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from daaam_cli.core.config_fields import doc
 from daaam_cli.mapping.background import BackgroundConfig
 from daaam_cli.mapping.config import SegmenterConfig, TrackerConfig
+from daaam_cli.mapping.detections import MapDetectorConfig
 from daaam_cli.mapping.freespace import FreeSpaceConfig
 from daaam_cli.mapping.lift import LiftConfig
 from daaam_cli.mapping.places import PlacesConfig
@@ -23,6 +24,9 @@ class MapConfig:
     free_space: FreeSpaceConfig = field(default_factory=FreeSpaceConfig, metadata=doc(
         "Coarse free-space voxels seen through by depth rays (used when places.free_space)."))
     places: PlacesConfig = field(default_factory=PlacesConfig, metadata=doc("Traversability places."))
+    detector: MapDetectorConfig = field(default_factory=MapDetectorConfig, metadata=doc(
+        "The object detector on every n-th frame: its boxes split, carve and group segments, and tracks vote "
+        "for their classes."))
     frame_stride: int = field(default=1, metadata=doc("Process every n-th ingested frame."))
     integrate_stride: int = field(default=1, metadata=doc(
         "Integrate every n-th processed frame into the background volume."))

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import logging
 from collections.abc import Callable
 from typing import Any
 
-from daaam_cli.errors import ConfigError
+from daaam_cli.errors import ConfigError, ModelMissingError
 
 Factory = Callable[[Any], Any]
 
@@ -83,3 +84,17 @@ def make_detector(cfg: Any = None) -> Any:
     if cfg.backend == "none":
         return None
     return lookup(DETECTORS, cfg.backend, "detector backend")(cfg)
+
+
+def load_detector(cfg: Any) -> tuple[Any, dict[str, Any]]:
+    """(detector or None, status for the stage summary and ``run.json``). Weights that are not
+    found by lookup (or unreadable there) warn once and give no detector; an explicit bad file is an error."""
+    if cfg.backend == "none":
+        return None, {"ran": False, "reason": "detector.backend is 'none'"}
+    try:
+        detector = make_detector(cfg)
+    except ModelMissingError as exc:
+        logging.getLogger(__name__).warning("no object classes: %s", exc)
+        return None, {"ran": False, "backend": cfg.backend, "model": cfg.model, "reason": str(exc)}
+    return detector, {"ran": True, "backend": cfg.backend, "model": cfg.model,
+                      "model_path": str(getattr(detector, "path", "") or "")}

@@ -21,3 +21,7 @@ class OptimizeConfig:
         "When two fragments are one object."))
     timeline_gap_s: float = field(default=1.0, metadata=doc(
         "Observations closer in time than this join one interval of an object's observation timeline, seconds."))
+    box_group_min_frames: int = field(default=2, metadata=doc(
+        "Fragments the map's detector saw inside one box together in at least this many frames ..."))
+    box_group_min_share: float = field(default=0.5, metadata=doc(
+        "... and in at least this share of its frames where both were observed are parts of one object."))

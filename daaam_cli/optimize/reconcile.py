@@ -31,7 +31,7 @@ latest of its largest recent fragment.
 With the floor known, a *support* merge also joins legs to what they hold up (see
 :func:`support_parents`).
 
-Classes (the detector's votes, :mod:`daaam_cli.describe.classes`): two fragments or groups
+Classes (the detector's votes, :mod:`daaam_cli.core.classes`): two fragments or groups
 whose votes name different classes never merge, by any of the merges above; when they name
 the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
 cup across a gap in time are described differently, but both are cups). An object's class
@@ -46,9 +46,9 @@ from typing import Any
 
 import numpy as np
 
+from daaam_cli.core.classes import ClassVoteParams, resolve_class
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
-from daaam_cli.describe.classes import ClassVoteParams, resolve_class
 
 
 @dataclass
@@ -319,10 +319,13 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
 
 def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None,
               up_world: np.ndarray | None = None, floor_height_m: float | None = None,
-              class_params: ClassVoteParams | None = None) -> list[MergedObject]:
+              class_params: ClassVoteParams | None = None,
+              box_pairs: list[tuple[int, int]] | None = None) -> list[MergedObject]:
     """Group fragments into objects (see the module docstring). ``up_world`` and
     ``floor_height_m`` (the map's floor) enable the support merge; ``class_params`` (when the
-    fragments carry class votes) say when votes name a class."""
+    fragments carry class votes) say when votes name a class; ``box_pairs`` (indices) are
+    fragments the map's detector saw inside one box together (parts of one object), joined
+    like part-of merges unless one is dynamic or their classes differ."""
     from scipy.spatial import cKDTree
 
     p = params or ReconcileParams()
@@ -358,6 +361,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     if up_world is not None and floor_height_m is not None:
         for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params).items():
             joins.setdefault(a, b)
+    for a, b in sorted(box_pairs or []):
+        if not (fragments[a].dynamic or fragments[b].dynamic):
+            joins.setdefault(max(a, b), min(a, b))
     for a, b in sorted(joins.items()):  # part-of: co-visibility allowed
         ra, rb = find(a), find(b)
         if ra != rb and not conflict(ra, rb):

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.artifacts import layout
+from daaam_cli.artifacts import map_tables as mt
 from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.parquet_io import read_header, read_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
@@ -37,9 +38,36 @@ def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, fl
     return [(float(t[s]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
 
 
+def _box_pairs(run: RunDir, frag_ids: np.ndarray, obs_frame: np.ndarray, obs_frag: np.ndarray,
+               detected_frames: set[int], min_frames: int, min_share: float) -> list[tuple[int, int]]:
+    """Index pairs of fragments the map's detector saw inside one box in at least ``min_frames``
+    frames and in at least ``min_share`` of the detector's frames where both were observed."""
+    path = run / layout.MAP_BOX_GROUPS
+    if not path.exists():
+        return []
+    groups = read_table(path, mt.BOX_GROUPS_FORMAT, mt.MAJOR)
+    together: dict[tuple[int, int], set[int]] = {}
+    for frame, fids in zip(groups.column("frame_index").to_pylist(), groups.column("fragment_ids").to_pylist(),
+                           strict=True):
+        detected_frames.add(int(frame))
+        for i, a in enumerate(fids):
+            for b in fids[i + 1:]:
+                together.setdefault((min(a, b), max(a, b)), set()).add(int(frame))
+    index = {int(f): k for k, f in enumerate(frag_ids)}
+    detected = np.asarray(sorted(detected_frames))
+    pairs = []
+    for (a, b), frames in sorted(together.items()):
+        if a not in index or b not in index or len(frames) < min_frames:
+            continue
+        both = np.intersect1d(np.intersect1d(obs_frame[obs_frag == a], obs_frame[obs_frag == b]), detected)
+        if len(frames) >= min_share * max(len(both), 1):
+            pairs.append((index[a], index[b]))
+    return pairs
+
+
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
+    from daaam_cli.core.classes import name_the_class
     from daaam_cli.describe import stage as ds
-    from daaam_cli.describe.classes import name_the_class
     from daaam_cli.optimize.factor_graph import Observation, optimize
     from daaam_cli.optimize.reconcile import FragmentRecord, class_name_of, reconcile
 
@@ -113,13 +141,20 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         d_e = sec(desc.column("window_end_ns").to_pylist())
         d_feat = desc.column("feature").to_pylist()
         class_weights: dict[int, dict[str, float]] = {}
-        votes_path = run / layout.DESCRIBE_CLASSES
-        if votes_path.exists():  # runs described before classes existed have none
-            votes = read_table(votes_path, ds.CLASS_FORMAT, ds.MAJOR)
+        detected_frames: set[int] = set()
+        for votes_path, fmt, major in ((run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR),
+                                       (run / layout.DESCRIBE_CLASSES, ds.CLASS_FORMAT, ds.MAJOR)):
+            if not votes_path.exists():  # runs made before classes existed have none
+                continue
+            votes = read_table(votes_path, fmt, major)
+            if votes_path.name == "class_votes.parquet" and votes_path.parent.name == "map":
+                detected_frames.update(int(f) for f in votes.column("frame_index").to_pylist())
             for fid, name, w in zip(votes.column("fragment_id").to_pylist(), votes.column("class_name").to_pylist(),
                                     votes.column("weight").to_pylist(), strict=True):
                 cw = class_weights.setdefault(int(fid), {})
                 cw[name] = cw.get(name, 0.0) + float(w)
+        box_pairs = _box_pairs(run, frag_ids, obs_frame, obs_frag, detected_frames, oc.box_group_min_frames,
+                               oc.box_group_min_share)
         class_params = cfg.describe.classes
         records = []
         for k, fid in enumerate(frag_ids):
@@ -157,7 +192,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         up = places_extra.get("up_world")
         floor_h = places_extra.get("floor_height_m")
         merged = reconcile(records, oc.reconcile, None if up is None else np.asarray(up, dtype=np.float64),
-                           None if floor_h is None else float(floor_h), class_params)
+                           None if floor_h is None else float(floor_h), class_params, box_pairs)
         gt_ids = {int(f): int(g) for f, g in zip(frag_ids, frags.column("gt_id").to_pylist(), strict=True)}
         t_rec = time.perf_counter()
         objects = [{
@@ -189,7 +224,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         summary = {"fragments": int(len(frag_ids)), "objects": len(objects),
                    "merged_fragments": int(len(frag_ids) - len(objects)),
                    "dynamic_objects": sum(o["dynamic"] for o in objects),
-                   "objects_with_class": sum(o["class_name"] is not None for o in objects), "factor_graph": fg_info,
+                   "objects_with_class": sum(o["class_name"] is not None for o in objects),
+                   "box_group_pairs": len(box_pairs), "factor_graph": fg_info,
                    "timings_s": {"factor_graph": round(t_fg - t0, 3), "reconcile": round(t_rec - t_fg, 3)}}
         write_json_atomic(run / layout.OPTIMIZE_SUMMARY, summary)
         return summary

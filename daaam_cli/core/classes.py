@@ -1,4 +1,4 @@
-"""Object classes from detections: votes of fragment masks for the boxes they overlap (pure).
+"""Object classes from detections: votes of masks for the boxes they overlap, and class words (pure).
 
 A fragment's mask in a frame votes for the class of every detection box it overlaps well
 from both sides: the share of the mask inside the box (a mug's mask lies inside the mug's

@@ -27,14 +27,17 @@ from daaam_cli.cli.main import main as daaam  # noqa: E402
 COLUMNS = [("recall", "recall", True), ("precision", "precision", True), ("pos err m", "position_error_median_m", False),
            ("first s", "first_seen_error_median_s", False), ("last s", "last_seen_error_median_s", False),
            ("colour", "colour_accuracy", True), ("count", "counting_accuracy", True),
-           ("top1", "retrieval_top1", True), ("top5", "retrieval_top5", True), ("top10", "retrieval_top10", True)]
+           ("top1", "retrieval_top1", True), ("top5", "retrieval_top5", True), ("top10", "retrieval_top10", True),
+           ("size m", "size_error_median_m", False), ("w/ class", "objects_with_class_share", True),
+           ("class ok", "class_accuracy", True)]
 
 
-def run_seed(seed: int, preset: str, segmenter: str, work: Path) -> dict:
+def run_seed(seed: int, preset: str, segmenter: str, work: Path, sets: list[str] | None = None) -> dict:
     sim, run = work / f"sim{seed}", work / f"run{seed}"
     t0 = time.perf_counter()
     for args in (["sim", "--out", sim, "--seed", seed, "--preset", preset],
-                 ["run", sim / "recording.mcap", "--out", run, "--segmenter", segmenter],
+                 ["run", sim / "recording.mcap", "--out", run, "--segmenter", segmenter,
+                  *[a for kv in sets or [] for a in ("--set", kv)]],
                  ["eval", "memory", run, "--ground-truth", sim / "ground_truth.json", "--out", run / "memory.json"]):
         rc = daaam([str(a) for a in args])
         if rc:
@@ -50,12 +53,14 @@ def main() -> None:
     ap.add_argument("--preset", default="small")
     ap.add_argument("--segmenter", default="geometric")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--set", action="append", default=[], help="config override for `daaam run` (repeatable)")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     with tempfile.TemporaryDirectory(prefix="daaam_eval_") as tmp:
-        docs = {s: run_seed(s, args.preset, args.segmenter, Path(tmp)) for s in seeds}
+        docs = {s: run_seed(s, args.preset, args.segmenter, Path(tmp), args.set) for s in seeds}
     header = f"{'seed':>5} " + " ".join(f"{c[0]:>9}" for c in COLUMNS) + f" {'purity':>8} {'regions':>8} {'moved':>6}"
-    print(f"\npipeline vs ground truth · preset {args.preset} · segmenter {args.segmenter}")
+    print(f"\npipeline vs ground truth · preset {args.preset} · segmenter {args.segmenter}"
+          + (f" · {' '.join(args.set)}" if args.set else ""))
     print(header)
     means: dict[str, list[float]] = {}
     for s, doc in docs.items():

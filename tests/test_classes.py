@@ -285,3 +285,24 @@ def test_sizes_come_from_the_objects_own_points_not_a_leaked_blob():
     # two halves of one object, neither a clear main cluster: all points count
     halves = np.vstack([mug, mug + [0.5, 0, 0]])
     assert len(main_cluster(halves)) == len(halves)
+
+
+def test_a_detected_person_is_dynamic_keeps_its_trajectory_and_never_merges_with_a_static_object():
+    from daaam_cli.optimize.reconcile import moving_class_trajectory
+
+    cp = ClassVoteParams()
+    t = np.array([2.0, 0.0, 1.0])
+    xyz = np.array([[2.0, 0, 0.9], [0.0, 0, 0.9], [np.nan, 0, 0.9]])
+    traj = moving_class_trajectory({"person": 1.2, "chair": 0.1}, cp, t, xyz)
+    assert traj == [(0.0, 0.0, 0.0, 0.9), (2.0, 2.0, 0.0, 0.9)]  # sorted in time, rows without depth dropped
+    assert moving_class_trajectory({"chair": 1.0}, cp, t, xyz) is None
+    assert moving_class_trajectory({"person": 0.1}, cp, t, xyz) is None  # too little support
+
+    f = np.array([1.0, 0.0, 0.0])
+    person = _record(0, [0, 0, 0.9], [0.5, 0.4, 1.7], [0, 1, 2], f, {"person": 1.2}, dynamic=True)
+    person.trajectory = traj
+    statue = _record(1, [0.02, 0, 0.9], [0.5, 0.4, 1.7], [40, 41], f)  # same place, later, same look
+    objects = reconcile([person, statue], class_params=cp)
+    assert len(objects) == 2
+    moving = next(o for o in objects if o.dynamic)
+    assert moving.class_name == "person" and moving.trajectory == traj

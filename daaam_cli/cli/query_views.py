@@ -146,6 +146,9 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
         ("first-seen error median / mean (s)", f"{f('first_seen_error_median_s', 2)} / {f('first_seen_error_mean_s', 2)}"),
         ("last-seen error median / mean (s)", f"{f('last_seen_error_median_s', 2)} / {f('last_seen_error_mean_s', 2)}"),
         ("colour named in the description (matched)", f("colour_accuracy", pct=True)),
+        ("size error median (m, mean over axes)", f("size_error_median_m")),
+        ("graph objects with a class", f"{m.get('objects_with_class', 0)} ({f('objects_with_class_share', pct=True)})"),
+        ("class right (matched, COCO-named GT classes)", f("class_accuracy", pct=True)),
         ("counting accuracy (classes exact)", f("counting_accuracy", pct=True)),
         ("counting mean abs error", f("counting_mean_abs_error", 2)),
     ]

@@ -145,6 +145,22 @@ def class_name_of(weights: dict[str, float], params: ClassVoteParams | None) -> 
     return None if found is None else (names[found[0]], found[1])
 
 
+DYNAMIC_CLASSES = frozenset({"person"})
+"""Classes that move by themselves: such a fragment is dynamic and keeps its trajectory."""
+
+
+def moving_class_trajectory(weights: dict[str, float], params: ClassVoteParams | None, t_s: np.ndarray,
+                            centroids_xyz: np.ndarray) -> list[tuple[float, float, float, float]] | None:
+    """Rows (t_s, x, y, z) of the observed centroids when the votes name a class that moves by
+    itself (:data:`DYNAMIC_CLASSES`), else None."""
+    named = class_name_of(weights, params)
+    if named is None or named[0] not in DYNAMIC_CLASSES:
+        return None
+    c = np.asarray(centroids_xyz, dtype=np.float64).reshape(-1, 3)
+    ok = np.isfinite(c).all(axis=1)
+    return sorted((float(t), *map(float, xyz)) for t, xyz in zip(np.asarray(t_s)[ok], c[ok], strict=True))
+
+
 def _add_weights(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
     out = dict(a)
     for k, v in b.items():

@@ -23,8 +23,7 @@ from daaam_cli.core.geometry import invert_T
 
 FORMAT = "daaam.optimize.objects"
 SCHEMA_VERSION = "1.1"  # 1.1: class_name, class_score, class_votes
-DYNAMIC_CLASSES = frozenset({"person"})
-"""Classes that move by themselves: such a fragment is dynamic and keeps its trajectory."""
+
 
 
 def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, float]]:
@@ -69,7 +68,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     from daaam_cli.core.classes import name_the_class
     from daaam_cli.describe import stage as ds
     from daaam_cli.optimize.factor_graph import Observation, optimize
-    from daaam_cli.optimize.reconcile import FragmentRecord, class_name_of, reconcile
+    from daaam_cli.optimize.reconcile import FragmentRecord, moving_class_trajectory, reconcile
 
     run = RunDir(run_path)
     rec = run.require_stage("describe")
@@ -167,12 +166,10 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             orow = np.flatnonzero(obs_frag == fid)
             t_obs = sec(obs_stamp[orow])
             traj_rows = []
-            named = class_name_of(class_weights.get(int(fid), {}), class_params)
-            if named is not None and named[0] in DYNAMIC_CLASSES and not dynamic[k]:
-                # a person moves: dynamic, with its observed centroids as its trajectory
+            moving = moving_class_trajectory(class_weights.get(int(fid), {}), class_params, t_obs, obs_c[orow])
+            if moving is not None and not dynamic[k]:  # a person moves: dynamic, its observed centroids
                 dynamic[k] = True
-                ok = np.isfinite(obs_c[orow]).all(axis=1)
-                traj_rows = [(float(t), *map(float, c)) for t, c in zip(t_obs[ok], obs_c[orow][ok], strict=True)]
+                traj_rows = moving
             elif dynamic[k]:
                 ts = frags.column("trajectory_stamp_ns")[k].as_py() or []
                 xyz = np.asarray(frags.column("trajectory_xyz")[k].as_py() or [], dtype=np.float64).reshape(-1, 3)

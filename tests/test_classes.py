@@ -306,3 +306,19 @@ def test_a_detected_person_is_dynamic_keeps_its_trajectory_and_never_merges_with
     assert len(objects) == 2
     moving = next(o for o in objects if o.dynamic)
     assert moving.class_name == "person" and moving.trajectory == traj
+
+
+def test_votes_cover_the_boxes_pixels_with_depth_and_sizes_must_fit_the_class():
+    from daaam_cli.core.classes import plausible_classes
+
+    tv = np.array([[100, 50, 300, 170]], np.float32)
+    valid = np.zeros((240, 320), bool)
+    frame = _box_mask(240, 320, 100, 50, 300, 170) & ~_box_mask(240, 320, 105, 55, 295, 165)
+    valid |= frame  # the black screen has no depth, its frame does
+    tv_id = COCO_CLASSES.index("tv")
+    assert mask_votes(frame, tv, np.array([tv_id]), np.array([0.8]), 0.2) == []
+    votes = mask_votes(frame, tv, np.array([tv_id]), np.array([0.8]), 0.2, valid=valid)
+    assert [v.class_id for v in votes] == [tv_id] and votes[0].overlap > 0.9
+    assert plausible_classes({CUP: 1.0, TABLE: 0.5}, 1.3, COCO_CLASSES) == {TABLE: 0.5}
+    assert plausible_classes({CUP: 1.0}, 0.12, COCO_CLASSES) == {CUP: 1.0}
+    assert plausible_classes({CUP: 1.0}, None, COCO_CLASSES) == {CUP: 1.0}

@@ -42,9 +42,11 @@ class ClassVote:
 
 
 def mask_votes(mask: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
-               min_overlap: float) -> list[ClassVote]:
+               min_overlap: float, valid: np.ndarray | None = None) -> list[ClassVote]:
     """Votes of one (H, W) bool mask for the detection boxes (N, 4) pixels it overlaps; one per box
-    at most, best first."""
+    at most, best first. ``valid`` (H, W) bool, the pixels with depth: a mask can only cover those,
+    so the box share covered is taken over the box's valid pixels (at least a quarter of the box;
+    a television's black screen has no depth, its frame does)."""
     area = int(np.count_nonzero(mask))
     if area == 0 or len(scores) == 0:
         return []
@@ -56,10 +58,34 @@ def mask_votes(mask: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray, 
         if x1 <= x0 or y1 <= y0:
             continue
         inside = int(np.count_nonzero(mask[y0:y1, x0:x1]))
-        overlap = (inside / area) * (inside / ((x1 - x0) * (y1 - y0)))
+        box_px = (x1 - x0) * (y1 - y0)
+        if valid is not None:
+            box_px = max(int(np.count_nonzero(valid[y0:y1, x0:x1])), box_px // 4, 1)
+        overlap = (inside / area) * min(1.0, inside / box_px)
         if overlap >= min_overlap:
             votes.append(ClassVote(int(cid), float(score) * overlap, float(score), overlap))
     return sorted(votes, key=lambda v: -v.weight)
+
+
+CLASS_MAX_SIZE_M: dict[str, float] = {
+    "cup": 0.3, "bottle": 0.5, "wine glass": 0.35, "bowl": 0.5, "book": 0.6, "cell phone": 0.3, "remote": 0.4,
+    "mouse": 0.25, "keyboard": 0.8, "laptop": 0.6, "clock": 0.6, "vase": 0.8, "scissors": 0.35, "toothbrush": 0.3,
+    "spoon": 0.3, "fork": 0.3, "knife": 0.4, "banana": 0.35, "apple": 0.2, "orange": 0.2, "sports ball": 0.4,
+    "teddy bear": 1.0, "potted plant": 2.0, "tv": 2.5, "microwave": 0.9, "toaster": 0.5, "sink": 1.5,
+    "chair": 1.5, "bench": 2.5, "couch": 3.5, "bed": 3.0, "dining table": 3.5, "toilet": 1.0, "oven": 1.2,
+    "refrigerator": 2.2, "suitcase": 1.2, "backpack": 0.8, "handbag": 0.6, "umbrella": 1.5, "person": 2.2,
+}
+"""Largest plausible side of a COCO class's object, metres: a fragment much larger (twice this)
+does not get that class (a track that swept across the table top is no cup)."""
+
+
+def plausible_classes(weights: Mapping[int, float], largest_side_m: float | None,
+                      names: tuple[str, ...]) -> dict[int, float]:
+    """``weights`` without the classes a fragment of ``largest_side_m`` cannot be."""
+    if largest_side_m is None or not np.isfinite(largest_side_m):
+        return dict(weights)
+    return {c: w for c, w in weights.items()
+            if largest_side_m <= 2.0 * CLASS_MAX_SIZE_M.get(names[c] if 0 <= c < len(names) else "", np.inf)}
 
 
 def tally(votes: Iterable[tuple[int, float]]) -> dict[int, float]:

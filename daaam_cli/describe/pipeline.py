@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import mask_votes, name_the_class, resolve_class
+from daaam_cli.core.classes import mask_votes, name_the_class, plausible_classes, resolve_class
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
@@ -110,7 +110,10 @@ class DescribeStep:
 
     def class_of(self, fragment_id: int) -> str | None:
         """The class the fragment's votes name so far, or None."""
-        found = resolve_class(self._weights.get(fragment_id, {}), self.cfg.classes)
+        geo = self.geometry.get(fragment_id)
+        largest = None if geo is None else float(np.max(geo.size_xyz_m))
+        weights = plausible_classes(self._weights.get(fragment_id, {}), largest, COCO_CLASSES)
+        found = resolve_class(weights, self.cfg.classes)
         return None if found is None else COCO_CLASSES[found[0]]
 
     def _support(self, fragment_id: int) -> str | None:
@@ -120,6 +123,8 @@ class DescribeStep:
         if j == FLOOR:
             return "the floor"
         name = self.class_of(j)
+        if name is not None and name == self.class_of(fragment_id):  # a piece of the same thing
+            return None
         return f"the {name}" if name else "another object"
 
     def _vote(self, problem: WindowProblem, i: int, frame: RGBDFrame, masks: dict[int, np.ndarray]) -> None:
@@ -129,12 +134,13 @@ class DescribeStep:
         t0 = time.perf_counter()
         dets = self.detector.detect(frame.rgb)
         self.detected_frames += 1
+        valid = np.isfinite(frame.depth_m) & (frame.depth_m > 0)
         if len(dets):
             for j in np.flatnonzero(problem.visible[i]):
                 fid = int(problem.fragment_ids[j])
                 mask = masks.setdefault(int(j), self.get_mask(int(problem.obs_row[i, j])))
                 for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores,
-                                    self.cfg.classes.min_overlap):
+                                    self.cfg.classes.min_overlap, valid=valid):
                     self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
                                                          v.weight, v.score, v.overlap))
                     w = self._weights.setdefault(fid, {})

@@ -139,6 +139,7 @@ class MapStep:
         self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0}
+        self._last_dets: Any = None
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -156,18 +157,23 @@ class MapStep:
         segments = self.segmenter.segment(frame) if valid else []
         t = self._tick("segment", t)
         dets = None
-        if self.detector is not None and self._count % self.cfg.detector.every_n_frames == 0:
-            dets = self.detector.detect(frame.rgb)
-            segments, counts = guide_segments(segments, frame.rgb, dets.boxes_xyxy, dets.class_ids,
-                                              self.cfg.detector)
-            self.guide_counts["frames"] += 1
-            for k, v in counts.items():
-                self.guide_counts[k] += v
+        if self.detector is not None:
+            if self._count % self.cfg.detector.every_n_frames == 0:
+                dets = self._last_dets = self.detector.detect(frame.rgb)
+                self.guide_counts["frames"] += 1
+            # between detector frames the latest boxes still guide the segments (a few pixels off at
+            # most), so a carved or split object is segmented alike in every frame and tracked as one
+            guide = dets if dets is not None else self._last_dets
+            if guide is not None and len(guide):
+                segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy, guide.class_ids,
+                                                  self.cfg.detector)
+                for k, v in counts.items():
+                    self.guide_counts[k] += v
             t = self._tick("detect", t)
         tracked = self.tracker.step(frame, segments)
         self._fold_duplicates()
         if dets is not None and len(dets):
-            self._vote(frame.index, tracked, dets)
+            self._vote(frame.index, tracked, dets, np.isfinite(frame.depth_m) & (frame.depth_m > 0))
         t = self._tick("track", t)
         rows = []
         exclude = np.zeros(frame.depth_m.shape, bool)
@@ -195,12 +201,12 @@ class MapStep:
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
 
-    def _vote(self, frame_index: int, tracked: list[TrackedSegment], dets: Any) -> None:
+    def _vote(self, frame_index: int, tracked: list[TrackedSegment], dets: Any, valid: np.ndarray) -> None:
         """Class votes of the tracked masks, and the groups of tracks inside one box."""
         dc = self.cfg.detector
         masks = {ts.track_id: ts.segment.mask for ts in tracked}
         for tid, mask in masks.items():
-            for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap):
+            for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap, valid):
                 self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
         for cid, members in box_groups(masks, dets.boxes_xyxy, dets.class_ids, dc.group_min_inside):
             self.box_groups.append((frame_index, cid, members))

@@ -65,7 +65,7 @@ def _box_pairs(run: RunDir, frag_ids: np.ndarray, obs_frame: np.ndarray, obs_fra
 
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
-    from daaam_cli.core.classes import name_the_class
+    from daaam_cli.core.classes import CLASS_MAX_SIZE_M, name_the_class
     from daaam_cli.describe import stage as ds
     from daaam_cli.optimize.factor_graph import Observation, optimize
     from daaam_cli.optimize.reconcile import FragmentRecord, moving_class_trajectory, reconcile
@@ -152,6 +152,11 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                                     votes.column("weight").to_pylist(), strict=True):
                 cw = class_weights.setdefault(int(fid), {})
                 cw[name] = cw.get(name, 0.0) + float(w)
+        largest = dict(zip((int(f) for f in frag_ids), np.max(bmax - bmin, axis=1), strict=True)) if len(frag_ids) else {}
+        for fid, cw in class_weights.items():  # a fragment far larger than a class's objects is not one
+            side = largest.get(fid)
+            if side is not None:
+                class_weights[fid] = {n: w for n, w in cw.items() if side <= 2.0 * CLASS_MAX_SIZE_M.get(n, np.inf)}
         box_pairs = _box_pairs(run, frag_ids, obs_frame, obs_frag, detected_frames, oc.box_group_min_frames,
                                oc.box_group_min_share)
         class_params = cfg.describe.classes

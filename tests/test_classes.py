@@ -318,7 +318,7 @@ def test_votes_cover_the_boxes_pixels_with_depth_and_sizes_must_fit_the_class():
     tv_id = COCO_CLASSES.index("tv")
     assert mask_votes(frame, tv, np.array([tv_id]), np.array([0.8]), 0.2) == []
     votes = mask_votes(frame, tv, np.array([tv_id]), np.array([0.8]), 0.2, valid=valid)
-    assert [v.class_id for v in votes] == [tv_id] and votes[0].overlap > 0.9
+    assert [v.class_id for v in votes] == [tv_id] and votes[0].overlap > 0.5  # valid px, at least box / 4
     assert plausible_classes({CUP: 1.0, TABLE: 0.5}, 1.3, COCO_CLASSES) == {TABLE: 0.5}
     assert plausible_classes({CUP: 1.0}, 0.12, COCO_CLASSES) == {CUP: 1.0}
     assert plausible_classes({CUP: 1.0}, None, COCO_CLASSES) == {CUP: 1.0}

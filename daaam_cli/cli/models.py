@@ -67,12 +67,13 @@ def models_verify(name: Annotated[Optional[str], typer.Argument(  # noqa: UP045 
     from daaam_cli.cli.console import out
     from daaam_cli.errors import ModelFileError
     from daaam_cli.models import files
+    from daaam_cli.models.registry import model_loader
 
     names = [name] if name else list(files.MODEL_FILES)
     bad = []
     for n in names:
         files.known(n)
-        result = files.verify(n)
+        result = files.verify(n, loader=model_loader(n))
         if result.ok:
             out.print(f"ok  {n}: {result.path} ({result.size_bytes:,} bytes, sha256 matches, loads)")
         else:

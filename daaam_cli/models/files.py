@@ -13,6 +13,7 @@ folder (checking its sha256, writing atomically).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -115,9 +116,10 @@ class Verified:
     size_bytes: int = 0
 
 
-def verify(name: str, path: str | os.PathLike[str] | None = None, load: bool = True) -> Verified:
+def verify(name: str, path: str | os.PathLike[str] | None = None,
+           loader: Callable[[Path], Any] | None = None) -> Verified:
     """Check the file of model ``name`` (``path``, else the one :func:`locate` finds): its size and
-    sha256 against the registry and, with ``load``, that it loads."""
+    sha256 against the registry and, given a ``loader`` (``registry.model_loader``), that it loads."""
     entry = known(name)
     try:
         found = locate(name, path)
@@ -131,11 +133,9 @@ def verify(name: str, path: str | os.PathLike[str] | None = None, load: bool = T
     if digest != entry.sha256:
         return Verified(name, found, False, f"'{found}' has sha256 {digest[:16]}…, expected {entry.sha256[:16]}… "
                         "(corrupt or another file)", size)
-    if load and entry.kind == "onnx":
-        from daaam_cli.models.yolox_detector import YoloxDetector
-
+    if loader is not None:
         try:
-            YoloxDetector(found, model=name)
+            loader(found)
         except ModelFileError as exc:
             return Verified(name, found, False, str(exc), size)
     return Verified(name, found, True, "", size)

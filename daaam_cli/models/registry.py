@@ -66,6 +66,25 @@ DETECTORS: dict[str, str | Factory] = {
 """Detector backend name → ``"module:Class"`` (or a registered factory). ``none``: no detector."""
 
 
+MODEL_LOADERS: dict[str, str] = {
+    "yolox-nano": "daaam_cli.models.yolox_detector:YoloxDetector",
+}
+"""Weights name (:data:`daaam_cli.models.files.MODEL_FILES`) → the class that loads it (``Class(path, model=name)``)."""
+
+
+def model_loader(name: str) -> Callable[[Any], Any] | None:
+    """A function that loads model ``name``'s file (raising ModelFileError when it cannot), or None."""
+    entry = MODEL_LOADERS.get(name)
+    if entry is None:
+        return None
+    module, cls = entry.split(":")
+
+    def load(path: Any) -> Any:
+        return getattr(importlib.import_module(module), cls)(path, model=name)
+
+    return load
+
+
 def register_detector(name: str, factory: str | Factory) -> None:
     """Add a detector backend under ``name`` (a ``"module:Class"`` string or a factory)."""
     DETECTORS[name] = factory

@@ -154,6 +154,8 @@ def test_confident_different_classes_never_merge_and_the_same_class_helps():
     a.class_weights, b.class_weights = {"cup": 1.0}, {"bowl": 1.0}
     objects = reconcile([a, b], class_params=cp)
     assert len(objects) == 2 and {o.class_name for o in objects} == {"cup", "bowl"}
+    a.class_weights = {"cup": 0.4}  # one weak look that disagrees does not block the merge
+    assert len(reconcile([a, b], class_params=cp)) == 1
     # a cosine below min_cosine merges when both are the same class (two looks of one cup)
     weak = np.array([0.5, 0.866, 0.0])  # cosine 0.5 < 0.55
     b2 = _record(1, [0.02, 0, 0.8], [0.1, 0.1, 0.1], [50, 51], weak, {"cup": 0.8})

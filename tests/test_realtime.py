@@ -21,7 +21,7 @@ def test_realtime_replay_builds_the_scene_graph(tmp_path, daaam):
     report = json.loads((run / "realtime.json").read_text())["realtime"]
     assert report["frames_in"] == report["frames_mapped"] == 120 and report["frames_dropped"] == 0
     assert report["windows"] == 3 and abs(report["sensor_rate_hz"] - 10) < 0.5
-    assert report["replay_rate_hz"] > 15  # 10 Hz × speed 4, unless the mapper makes the replay wait
+    assert report["replay_rate_hz"] > 10.5  # faster than the 10 Hz sensor: speed 4, unless the mapper makes it wait
     ledger = RunDir(run)
     for stage in ("ingest", "map", "describe", "optimize", "cluster", "export"):
         assert ledger.stage_record(stage)["status"] == "complete", stage

@@ -31,6 +31,9 @@ class ClassVoteParams:
         "A class needs at least this summed vote weight (score × overlap) to name a fragment or object."))
     min_share: float = field(default=0.5, metadata=doc(
         "... and at least this share of all the class votes it got."))
+    conflict_min_support: float = field(default=0.6, metadata=doc(
+        "Two fragments whose votes name different classes never merge when both classes have at least this "
+        "summed weight (confident: about two good detections each); weaker disagreements do not block a merge."))
 
 
 @dataclass(frozen=True)

@@ -193,10 +193,10 @@ def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams,
         return None
     if a.feature is None or b.feature is None:
         return None
-    ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
-    if ca is not None and cb is not None and ca[0] != cb[0]:
+    if classes_conflict(a.class_weights, b.class_weights, cp):
         return None
-    same_class = ca is not None and cb is not None
+    ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
+    same_class = ca is not None and cb is not None and ca[0] == cb[0]
     cos = float(a.feature @ b.feature / max(np.linalg.norm(a.feature) * np.linalg.norm(b.feature), 1e-12))
     if cos < p.min_cosine - (p.same_class_cosine_relief if same_class else 0.0):
         return None
@@ -273,9 +273,16 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     return parents
 
 
+def classes_conflict(wa: dict[str, float], wb: dict[str, float], cp: ClassVoteParams | None) -> bool:
+    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)."""
+    ca, cb = class_name_of(wa, cp), class_name_of(wb, cp)
+    if ca is None or cb is None or ca[0] == cb[0] or cp is None:
+        return False
+    return min(wa[ca[0]], wb[cb[0]]) >= cp.conflict_min_support
+
+
 def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None) -> bool:
-    ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
-    return ca is not None and cb is not None and ca[0] != cb[0]
+    return classes_conflict(a.class_weights, b.class_weights, cp)
 
 
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
@@ -358,8 +365,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     weights: dict[int, dict[str, float]] = {i: dict(f.class_weights) for i, f in enumerate(fragments)}
 
     def conflict(ra: int, rb: int) -> bool:  # the groups' summed votes name different classes
-        ca, cb = class_name_of(weights[ra], class_params), class_name_of(weights[rb], class_params)
-        return ca is not None and cb is not None and ca[0] != cb[0]
+        return classes_conflict(weights[ra], weights[rb], class_params)
 
     def join(child: int, root: int) -> None:
         parent[child] = root

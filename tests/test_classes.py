@@ -324,3 +324,24 @@ def test_votes_cover_the_boxes_pixels_with_depth_and_sizes_must_fit_the_class():
     assert plausible_classes({CUP: 1.0, TABLE: 0.5}, 1.3, COCO_CLASSES) == {TABLE: 0.5}
     assert plausible_classes({CUP: 1.0}, 0.12, COCO_CLASSES) == {CUP: 1.0}
     assert plausible_classes({CUP: 1.0}, None, COCO_CLASSES) == {CUP: 1.0}
+
+
+def test_search_for_a_class_word_finds_objects_of_that_class():
+    from daaam_cli.core.classes import query_classes
+    from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
+    from daaam_cli.query import tools
+
+    assert query_classes("a mug on the table", COCO_CLASSES) == {"cup"}
+    assert query_classes("the sofa", COCO_CLASSES) == {"couch"}
+    assert query_classes("a red box", COCO_CLASSES) == set()
+
+    def obj(i, feature, cls):
+        return ObjectNode(i, f"object {i}", np.zeros(3), np.zeros(3), np.ones(3), 0.0, 1.0, [(0.0, 1.0)],
+                          feature=np.asarray(feature, float), class_name=cls)
+
+    # the query's embedding is a little nearer the bowl, but the cup is what it names
+    graph = SceneGraph(objects=[obj(0, [1.0, 0.0], "bowl"), obj(1, [0.95, 0.31], "cup"), obj(2, [0.0, 1.0], None)])
+    embed = lambda texts: np.array([[1.0, 0.0]] * len(texts))  # noqa: E731
+    assert [h["id"] for h in tools.semantic_search(graph, "a mug", embed, top_k=3)][:2] == [1, 0]
+    assert [h["id"] for h in tools.semantic_search(graph, "something round", embed, top_k=3)][:2] == [0, 1]
+    assert tools.semantic_search(graph, "a mug", embed, top_k=1)[0]["class_name"] == "cup"

@@ -131,7 +131,7 @@ SYNONYMS: dict[str, tuple[str, ...]] = {
     "dining table": ("table",),
     "potted plant": ("plant",),
     "cell phone": ("phone",),
-    "laptop": ("computer",),
+    "laptop": ("notebook computer",),
     "refrigerator": ("fridge",),
     "book": ("magazine",),
     "bottle": ("flask",),
@@ -165,3 +165,21 @@ def name_the_class(text: str, class_name: str | None) -> str:
     head = f"{m.group(2) or ''}{class_name}"
     article = "an" if head[:1] in "aeiou" else "a"
     return f"{article} {head}{text[m.end():]}"
+
+
+def _word_pattern(words: Iterable[str]) -> re.Pattern[str]:
+    alts = sorted({w for w in words}, key=len, reverse=True)
+    return re.compile(r"\b(" + "|".join(re.escape(w) for w in alts) + r")(?:e?s)?\b")
+
+
+def query_classes(text: str, names: Iterable[str]) -> set[str]:
+    """The class among ``names`` (COCO names) that ``text`` is about: the first one it mentions, by
+    name, plural or a word of :data:`SYNONYMS` ("a mug on the table" → {"cup"}, "the sofa" →
+    {"couch"}, "a screen" → {"tv"}); empty when it names none."""
+    low = text.lower()
+    first: tuple[int, int, str] | None = None
+    for name in names:
+        m = _word_pattern((name, *SYNONYMS.get(name, ()))).search(low)
+        if m is not None and (first is None or (m.start(), -len(m.group(0))) < first[:2]):
+            first = (m.start(), -len(m.group(0)), name)
+    return {first[2]} if first else set()

@@ -268,7 +268,7 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
             rank = None
             if gi in by_gt and len(index):
                 target = objects[by_gt[gi][0]].id
-                hits = index.search(queries[gi], kmax)
+                hits = index.search(queries[gi], kmax, query_text=considered[gi].description)
                 rank = next((r + 1 for r, (o, _) in enumerate(hits) if o.id == target), None)
             ranks.append(rank)
             rows[gi]["retrieval_rank"] = rank

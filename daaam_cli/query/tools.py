@@ -13,9 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from daaam_cli.core.classes import query_classes
 from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
 
 EmbedFn = Callable[[list[str]], np.ndarray]
+CLASS_BONUS = 0.15
+"""Added to the cosine of objects whose class the query names (see :meth:`FeatureIndex.search`)."""
 
 
 def _cut(graph: SceneGraph, at_s: float | None) -> SceneGraph:
@@ -87,11 +90,21 @@ class FeatureIndex:
         q = q / max(float(np.linalg.norm(q)), 1e-12)
         return self.matrix @ q
 
-    def search(self, query_vec: np.ndarray, top_k: int, at_s: float | None = None) -> list[tuple[ObjectNode, float]]:
-        """The ``top_k`` most similar objects, best first; with ``at_s`` only those first seen by then."""
+    def search(self, query_vec: np.ndarray, top_k: int, at_s: float | None = None,
+               query_text: str | None = None) -> list[tuple[ObjectNode, float]]:
+        """The ``top_k`` most similar objects, best first; with ``at_s`` only those first seen by then.
+
+        With ``query_text``, objects whose ``class_name`` the text names (by name or a synonym:
+        "a mug" names cups) score :data:`CLASS_BONUS` higher: the detector's class is stronger
+        evidence of what a thing is than the wording of its description.
+        """
         if not self.objects or top_k <= 0:
             return []
         scores = self.scores(query_vec)
+        if query_text:
+            named = query_classes(query_text, {o.class_name for o in self.objects if o.class_name})
+            if named:
+                scores = scores + CLASS_BONUS * np.array([o.class_name in named for o in self.objects], np.float32)
         if at_s is not None:
             keep = np.flatnonzero(self.first_seen_s <= at_s)
             if keep.size == 0:
@@ -126,7 +139,7 @@ def semantic_search(graph: SceneGraph, query: str, embed: EmbedFn, top_k: int = 
     if not len(index):
         return []
     q = embed([query])[0]
-    hits = index.search(q, top_k, at_s=at_s)
+    hits = index.search(q, top_k, at_s=at_s, query_text=query)
     cut = _cut_objects([o for o, _ in hits], at_s)
     return [{**object_record(o), "score": round(s, 4)} for o, (_, s) in zip(cut, hits, strict=True)]
 
@@ -181,7 +194,8 @@ def objects_in_region(graph: SceneGraph, region_id: int, query: str, embed: Embe
         raise InputError(f"region {region_id} does not exist; known regions: {known}") from None
     members = [o for o in g.objects if o.id in set(region.object_ids)]
     q = embed([query])[0]
-    return [{**object_record(o), "score": round(s, 4)} for o, s in FeatureIndex(members).search(q, top_k)]
+    return [{**object_record(o), "score": round(s, 4)}
+            for o, s in FeatureIndex(members).search(q, top_k, query_text=query)]
 
 
 def agent_trajectory(graph: SceneGraph, start_s: float, end_s: float, num_poses: int = 10,

@@ -34,9 +34,11 @@ from daaam_cli.models.config import DetectorConfig
 class MapDetectorConfig(DetectorConfig):
     """The detector in the map stage: how often it runs and how its boxes act on segments."""
 
-    every_n_frames: int = field(default=0, metadata=doc(
+    every_n_frames: int = field(default=3, metadata=doc(
         "Run the detector on every n-th mapped frame to split, carve and group segments by its boxes and "
-        "to collect class votes (0: off; describe still runs it on its selected frames)."))
+        "to collect class votes (0: off; describe still runs it on its selected frames). 3: on the 7-Scenes "
+        "kitchen 70 % of the labelled objects the detector sees get their class (1 in 2 with 0) for about "
+        "1.2x the map time (benchmarks/eval_real.py, bench_detector.py)."))
     split_min_box_cover: float = field(default=0.3, metadata=doc(
         "Split a segment between boxes of different classes when it covers at least this share of each."))
     carve_min_box_cover: float = field(default=0.6, metadata=doc(

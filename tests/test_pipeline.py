@@ -354,3 +354,27 @@ def test_region_summaries_come_from_the_configured_llm(run_dir: Path, tmp_path: 
     assert len(prompts) == len(after.regions) >= 1
     assert all(r.name == "kitchen" and r.description.startswith("A kitchen") for r in after.regions)
     assert any(o.description in prompts[0] for o in after.objects)
+
+
+def test_without_detector_weights_the_run_warns_records_it_and_goes_on(run_dir: Path, tmp_path: Path, daaam,
+                                                                       monkeypatch):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run)
+    monkeypatch.setenv("DAAAM_MODEL_DIR", str(tmp_path / "no_models"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "no_cache"))
+    rc, _, err = daaam("describe", run, "--force")
+    assert rc == 0, err
+    assert "no object classes" in err and "daaam models fetch yolox-nano" in err
+    record = json.loads((run / "run.json").read_text())["stages"]["describe"]["result"]["detector"]
+    assert record["ran"] is False and "yolox-nano" in record["reason"]
+    rc, _, err = daaam("optimize", run, "--force")
+    assert rc == 0, err
+    # a wrong model file named explicitly is an error of one line, and the describe artifacts stay
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    before = (run / "describe" / "descriptions.parquet").read_bytes()
+    rc, _, err = daaam("describe", run, "--force", "--set", f"describe.detector.model_path={bad}")
+    assert rc == 2 and "bad.onnx" in err and len(err.strip().splitlines()) == 1
+    assert (run / "describe" / "descriptions.parquet").read_bytes() == before

@@ -69,6 +69,12 @@ def print_map_summary(outcome: StageOutcome, run: Path) -> None:
                   f"{s.get('floor_height_m'):.3f} m" if s.get("floor_found") else f"floor not found: {s.get('note')}")
     corridor = f" ({s['corridor_edges']} through corridors)" if s.get("corridor_edges") else ""
     table.add_row("places", f"{s.get('places')} places, {s.get('place_edges')} edges{corridor}")
+    det = s.get("detector") or {}
+    if det.get("ran"):
+        table.add_row("detector", f"{det.get('model')} on {det.get('frames')} frames: {det.get('split', 0)} segments "
+                      f"split, {det.get('carved', 0)} carved, {det.get('class_votes', 0)} class votes")
+    elif det:
+        table.add_row("detector", f"not run: {det.get('reason')}")
     if s.get("platform"):
         table.add_row("footprint", f"{s['platform']}, radius {s.get('footprint_radius_m', 0):.2f} m "
                       "(map.places.platform)")
@@ -94,6 +100,10 @@ def print_describe_summary(outcome: StageOutcome, run: Path) -> None:
     table.add_row("descriptions", f"{s.get('descriptions')} for {s.get('fragments_described')} of "
                   f"{s.get('fragments')} fragments ({s.get('describer')})")
     table.add_row("places", f"{s.get('places_described')} of {s.get('places')} described")
+    det = s.get("detector") or {}
+    table.add_row("classes", f"{s.get('fragments_with_class', 0)} described fragments with a class, from "
+                  f"{det.get('model')} on {s.get('detected_frames', 0)} selected frames" if det.get("ran")
+                  else f"none: {det.get('reason', 'no detector')}")
     fm = s.get("feature_models") or {}
     table.add_row("features", f"{fm.get('text_model')} ({fm.get('text_dim')}-d)"
                   + (f" + {fm.get('image_model')} ({fm.get('image_dim')}-d)" if fm.get("image_dim") else ""))
@@ -148,7 +158,8 @@ class PipelineProgress:
                            "background triangles",
             "describe": lambda: f"{r.get('descriptions')} descriptions of {r.get('fragments_described')} fragments in "
                                 f"{r.get('windows')} windows",
-            "optimize": lambda: f"{r.get('objects')} objects from {r.get('fragments')} fragments",
+            "optimize": lambda: f"{r.get('objects')} objects from {r.get('fragments')} fragments"
+                                + (f", {r['objects_with_class']} with a class" if r.get("objects_with_class") else ""),
             "cluster": lambda: f"{r.get('regions')} regions, {r.get('places')} places, {r.get('visits')} visits",
             "export": lambda: ", ".join(str(v) for v in (r.get("files") or {}).values()),
         }.get(stage, lambda: "")()

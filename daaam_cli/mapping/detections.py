@@ -39,6 +39,8 @@ class MapDetectorConfig(DetectorConfig):
         "to collect class votes (0: off; describe still runs it on its selected frames). 3: on the 7-Scenes "
         "kitchen 70 % of the labelled objects the detector sees get their class (1 in 2 with 0) for about "
         "1.2x the map time (benchmarks/eval_real.py, bench_detector.py)."))
+    guide_min_score: float = field(default=0.5, metadata=doc(
+        "Only detections at least this confident split, carve or group segments (all of them vote)."))
     split_min_box_cover: float = field(default=0.3, metadata=doc(
         "Split a segment between boxes of different classes when it covers at least this share of each."))
     carve_min_box_cover: float = field(default=0.6, metadata=doc(

@@ -164,8 +164,9 @@ class MapStep:
             # between detector frames the latest boxes still guide the segments (a few pixels off at
             # most), so a carved or split object is segmented alike in every frame and tracked as one
             guide = dets if dets is not None else self._last_dets
-            if guide is not None and len(guide):
-                segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy, guide.class_ids,
+            sure = None if guide is None else guide.scores >= self.cfg.detector.guide_min_score
+            if sure is not None and sure.any():
+                segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy[sure], guide.class_ids[sure],
                                                   self.cfg.detector)
                 for k, v in counts.items():
                     self.guide_counts[k] += v
@@ -208,7 +209,8 @@ class MapStep:
         for tid, mask in masks.items():
             for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap, valid):
                 self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
-        for cid, members in box_groups(masks, dets.boxes_xyxy, dets.class_ids, dc.group_min_inside):
+        sure = dets.scores >= dc.guide_min_score
+        for cid, members in box_groups(masks, dets.boxes_xyxy[sure], dets.class_ids[sure], dc.group_min_inside):
             self.box_groups.append((frame_index, cid, members))
 
     def _fold_duplicates(self) -> None:

@@ -68,8 +68,10 @@ def test_class_resolution_needs_support_and_a_majority():
     assert resolve_class({CUP: 0.5, TABLE: 0.6}, p) == (TABLE, pytest.approx(0.6 / 1.1))
     assert resolve_class({CUP: 0.4, TABLE: 0.35, CHAIR: 0.3}, p) is None  # no majority
     assert tally([(CUP, 0.25), (CUP, 0.25), (TABLE, 0.1)]) == {CUP: 0.5, TABLE: 0.1}
-    rows = [(7, CUP, 0.25), (7, CUP, 0.25), (8, TABLE, 0.1)]
-    assert fragment_classes(rows, p) == {7: (CUP, pytest.approx(1.0))}
+    rows = [(7, CUP, 0.25, 10), (7, CUP, 0.25, 11), (8, TABLE, 0.1, 10), (9, CUP, 0.9, 10), (9, CUP, 0.9, 10)]
+    assert fragment_classes(rows, p) == {7: (CUP, pytest.approx(1.0))}  # 9: a strong vote, but from one frame
+    assert fragment_classes(rows, ClassVoteParams(min_frames=1)) == {7: (CUP, pytest.approx(1.0)),
+                                                                     9: (CUP, pytest.approx(1.0))}
 
 
 def test_synonyms_reach_the_embedding_text_and_attribute_texts_take_the_class():

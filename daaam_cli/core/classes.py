@@ -14,6 +14,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,9 @@ class ClassVoteParams:
         "A class needs at least this summed vote weight (score × overlap) to name a fragment or object."))
     min_share: float = field(default=0.5, metadata=doc(
         "... and at least this share of all the class votes it got."))
+    min_frames: int = field(default=2, metadata=doc(
+        "A class counts for a fragment only with votes from at least this many frames (one stray detection "
+        "does not name anything)."))
     conflict_min_support: float = field(default=0.6, metadata=doc(
         "Two fragments whose votes name different classes never merge when both classes have at least this "
         "summed weight (confident: about two good detections each); weaker disagreements do not block a merge."))
@@ -110,15 +114,37 @@ def resolve_class(weights: Mapping[int, float], params: ClassVoteParams) -> tupl
     return int(cid), best / total
 
 
-def fragment_classes(votes: Iterable[tuple[int, int, float]], params: ClassVoteParams) -> dict[int, tuple[int, float]]:
-    """Fragment id → (class id, share) of (fragment id, class id, weight) vote rows, for the
-    fragments whose votes name a class."""
-    by_fragment: dict[int, list[tuple[int, float]]] = {}
-    for fid, cid, weight in votes:
-        by_fragment.setdefault(int(fid), []).append((int(cid), float(weight)))
+class ClassTally:
+    """Votes of many fragments: the summed weight and the frames of the votes, per fragment and class
+    (classes are ids or names, as the caller keeps them)."""
+
+    def __init__(self) -> None:
+        self._weight: dict[int, dict[Any, float]] = {}
+        self._frames: dict[int, dict[Any, set[int]]] = {}
+
+    def add(self, fragment_id: int, cls: Any, weight: float, frame_index: int) -> None:
+        w = self._weight.setdefault(int(fragment_id), {})
+        w[cls] = w.get(cls, 0.0) + float(weight)
+        self._frames.setdefault(int(fragment_id), {}).setdefault(cls, set()).add(int(frame_index))
+
+    def fragments(self) -> list[int]:
+        return sorted(self._weight)
+
+    def weights(self, fragment_id: int, min_frames: int = 1) -> dict[Any, float]:
+        """Summed weight per class of the fragment, for the classes voted for in ``min_frames`` frames."""
+        frames = self._frames.get(int(fragment_id), {})
+        return {c: w for c, w in self._weight.get(int(fragment_id), {}).items() if len(frames[c]) >= min_frames}
+
+
+def fragment_classes(votes: Iterable[tuple[int, int, float, int]], params: ClassVoteParams) -> dict[int, tuple[int, float]]:
+    """Fragment id → (class id, share) of (fragment id, class id, weight, frame index) vote rows, for
+    the fragments whose votes name a class."""
+    counts = ClassTally()
+    for fid, cid, weight, frame in votes:
+        counts.add(fid, int(cid), weight, frame)
     out = {}
-    for fid, rows in by_fragment.items():
-        found = resolve_class(tally(rows), params)
+    for fid in counts.fragments():
+        found = resolve_class(counts.weights(fid, params.min_frames), params)
         if found is not None:
             out[fid] = found
     return out

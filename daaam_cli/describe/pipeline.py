@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import mask_votes, name_the_class, plausible_classes, resolve_class
+from daaam_cli.core.classes import ClassTally, mask_votes, name_the_class, plausible_classes, resolve_class
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
@@ -83,7 +83,7 @@ class DescribeStep:
     class_votes: list[ClassVoteRow] = field(default_factory=list)
     detector: Any = None  # a Detector, or None (no detector: no classes)
     detector_status: dict[str, Any] = field(default_factory=dict)
-    prior_votes: dict[int, dict[int, float]] = field(default_factory=dict)  # fragment → class id → weight (map's)
+    prior_votes: list[tuple[int, int, float, int]] = field(default_factory=list)  # the map's (fid, cid, w, frame)
 
     def __post_init__(self) -> None:
         self.describer = make_describer(self.cfg.describer)
@@ -92,8 +92,9 @@ class DescribeStep:
             self.detector, self.detector_status = load_detector(self.cfg.detector)
         self.detect_s = 0.0
         self.detected_frames = 0
-        # fragment id → class id → summed vote weight (the map's detector, then this step's)
-        self._weights: dict[int, dict[int, float]] = {f: dict(w) for f, w in self.prior_votes.items()}
+        self._tally = ClassTally()  # the map's detector's votes, then this step's
+        for fid, cid, weight, frame in self.prior_votes:
+            self._tally.add(fid, cid, weight, frame)
         self.set_geometry(self.geometry)
         # queue key → (fragment, window, window start ns, window end ns, frame, quality, class)
         self._meta: dict[int, tuple[int, int, int, int, int, float, str | None]] = {}
@@ -112,7 +113,8 @@ class DescribeStep:
         """The class the fragment's votes name so far, or None."""
         geo = self.geometry.get(fragment_id)
         largest = None if geo is None else float(np.max(geo.size_xyz_m))
-        weights = plausible_classes(self._weights.get(fragment_id, {}), largest, COCO_CLASSES)
+        weights = plausible_classes(self._tally.weights(fragment_id, self.cfg.classes.min_frames), largest,
+                                    COCO_CLASSES)
         found = resolve_class(weights, self.cfg.classes)
         return None if found is None else COCO_CLASSES[found[0]]
 
@@ -143,8 +145,7 @@ class DescribeStep:
                                     self.cfg.classes.min_overlap, valid=valid):
                     self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
                                                          v.weight, v.score, v.overlap))
-                    w = self._weights.setdefault(fid, {})
-                    w[v.class_id] = w.get(v.class_id, 0.0) + v.weight
+                    self._tally.add(fid, v.class_id, v.weight, frame.index)
         self.detect_s += time.perf_counter() - t0
 
     def window(self, problem: WindowProblem, start_ns: int, end_ns: int) -> FrameSelection:

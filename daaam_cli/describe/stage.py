@@ -67,7 +67,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     """
     import pyarrow as pa
 
-    from daaam_cli.core.classes import embedding_text, fragment_classes
+    from daaam_cli.core.classes import embedding_text
     from daaam_cli.describe.places import describe_places
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
     from daaam_cli.models.registry import make_describer
@@ -161,8 +161,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         "detector": step.detector_status,
         "detected_frames": step.detected_frames,
         "class_votes": len(step.class_votes),
-        "fragments_with_class": sum(f in described for f in fragment_classes(
-            [(v.fragment_id, v.class_id, v.weight) for v in votes], cfg.describe.classes)),
+        "fragments_with_class": len({d.fragment_id for d in descriptions if d.class_name}),
         "feature_models": record,
         "selection": {
             "median_time_ms": round(1e3 * float(np.median([w.time_s for w in step.windows])), 2)
@@ -213,12 +212,11 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
 
         traj_frames = _col(m["traj"], "frame_index")
         traj_stamps = _col(m["traj"], "stamp_ns")
-        prior: dict[int, dict[int, float]] = {}
+        prior: list[tuple[int, int, float, int]] = []
         if (run / layout.MAP_CLASS_VOTES).exists():  # the map's detector voted already
             mv = read_table(run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR)
-            for fid, cid, w in zip(mv.column("fragment_id").to_pylist(), mv.column("class_id").to_pylist(),
-                                   mv.column("weight").to_pylist(), strict=True):
-                prior.setdefault(int(fid), {})[int(cid)] = prior.get(int(fid), {}).get(int(cid), 0.0) + float(w)
+            prior = list(zip(mv.column("fragment_id").to_pylist(), mv.column("class_id").to_pylist(),
+                             mv.column("weight").to_pylist(), mv.column("frame_index").to_pylist(), strict=True))
         step = DescribeStep(cfg.describe, reader.get, get_mask, geometry, prior_votes=prior)
         num_frames = int(traj_frames.max()) + 1 if len(traj_frames) else 0
         for w, (start, stop) in enumerate(window_bounds(num_frames, cfg.describe.window_frames)):

@@ -65,7 +65,7 @@ def _box_pairs(run: RunDir, frag_ids: np.ndarray, obs_frame: np.ndarray, obs_fra
 
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
-    from daaam_cli.core.classes import CLASS_MAX_SIZE_M, name_the_class
+    from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassTally, name_the_class
     from daaam_cli.describe import stage as ds
     from daaam_cli.optimize.factor_graph import Observation, optimize
     from daaam_cli.optimize.reconcile import FragmentRecord, moving_class_trajectory, reconcile
@@ -139,19 +139,23 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         d_s = sec(desc.column("window_start_ns").to_pylist())
         d_e = sec(desc.column("window_end_ns").to_pylist())
         d_feat = desc.column("feature").to_pylist()
-        class_weights: dict[int, dict[str, float]] = {}
+        votes_by_fragment = ClassTally()
         detected_frames: set[int] = set()
         for votes_path, fmt, major in ((run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR),
                                        (run / layout.DESCRIBE_CLASSES, ds.CLASS_FORMAT, ds.MAJOR)):
             if not votes_path.exists():  # runs made before classes existed have none
                 continue
             votes = read_table(votes_path, fmt, major)
-            if votes_path.name == "class_votes.parquet" and votes_path.parent.name == "map":
-                detected_frames.update(int(f) for f in votes.column("frame_index").to_pylist())
-            for fid, name, w in zip(votes.column("fragment_id").to_pylist(), votes.column("class_name").to_pylist(),
-                                    votes.column("weight").to_pylist(), strict=True):
-                cw = class_weights.setdefault(int(fid), {})
-                cw[name] = cw.get(name, 0.0) + float(w)
+            frames_col = votes.column("frame_index").to_pylist()
+            if votes_path.parent.name == "map":
+                detected_frames.update(int(f) for f in frames_col)
+            for fid, name, w, frame in zip(votes.column("fragment_id").to_pylist(),
+                                           votes.column("class_name").to_pylist(), votes.column("weight").to_pylist(),
+                                           frames_col, strict=True):
+                votes_by_fragment.add(fid, name, w, frame)
+        class_params = cfg.describe.classes
+        class_weights = {fid: votes_by_fragment.weights(fid, class_params.min_frames)
+                         for fid in votes_by_fragment.fragments()}
         largest = dict(zip((int(f) for f in frag_ids), np.max(bmax - bmin, axis=1), strict=True)) if len(frag_ids) else {}
         for fid, cw in class_weights.items():  # a fragment far larger than a class's objects is not one
             side = largest.get(fid)
@@ -159,7 +163,6 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 class_weights[fid] = {n: w for n, w in cw.items() if side <= 2.0 * CLASS_MAX_SIZE_M.get(n, np.inf)}
         box_pairs = _box_pairs(run, frag_ids, obs_frame, obs_frag, detected_frames, oc.box_group_min_frames,
                                oc.box_group_min_share)
-        class_params = cfg.describe.classes
         records = []
         for k, fid in enumerate(frag_ids):
             rows = np.flatnonzero(d_frag == fid)

@@ -103,6 +103,8 @@ def main() -> None:
         print(f"map on {args.frames} frames: " + ", ".join(
             f"every_n_frames={n}: {fps[n]:.2f} frames/s ({fps[n] / fps[0]:.2f}x of off)" for n in (0, 3, 1)))
         times = {}
+        # warm-up (untimed): the first describe in a process loads torch and the text model
+        quiet(run_describe, runs[0], load_config(overrides=[f"ingest.max_frames={args.frames}"]), force=True)
         for name, sets in (("with detector", []), ("without", ["describe.detector.backend=none"])):
             cfg = load_config(overrides=[f"ingest.max_frames={args.frames}", *sets])
             t = time.perf_counter()

@@ -15,8 +15,11 @@ def test_realtime_replay_builds_the_scene_graph(tmp_path, daaam):
                        "--width", "160", "--height", "120")
     assert rc == 0, err
     run = tmp_path / "run"
+    # the map's detector (≈ 0.1 s a frame on any image size) is left out here: this checks the runner's
+    # replay speed-up; what the detector costs is measured by benchmarks/bench_detector.py
     rc, out, err = daaam("realtime", sim / "recording.mcap", "--out", run, "--speed", "4",
-                         "--on-overrun", "wait", "--set", "describe.window_frames=40")
+                         "--on-overrun", "wait", "--set", "describe.window_frames=40",
+                         "--set", "map.detector.every_n_frames=0")
     assert rc == 0, err
     report = json.loads((run / "realtime.json").read_text())["realtime"]
     assert report["frames_in"] == report["frames_mapped"] == 120 and report["frames_dropped"] == 0

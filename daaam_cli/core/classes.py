@@ -48,6 +48,28 @@ class ClassVote:
     overlap: float  # mask share in box × box share covered
 
 
+def box_pixels(box: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
+    """A float box (x0, y0, x1, y1) as integer pixel bounds clipped to a (h, w) image (x1, y1 exclusive)."""
+    x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
+    x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
+    return x0, y0, x1, y1
+
+
+def mask_box_shares(mask: np.ndarray, area: int, box: tuple[int, int, int, int],
+                    valid: np.ndarray | None = None) -> tuple[float, float]:
+    """(share of the mask inside ``box``, share of ``box`` covered by the mask); ``area`` is the
+    mask's pixel count. With ``valid`` the box share is over the box's pixels with depth (at
+    least a quarter of the box)."""
+    x0, y0, x1, y1 = box
+    if x1 <= x0 or y1 <= y0 or area == 0:
+        return 0.0, 0.0
+    inside = int(np.count_nonzero(mask[y0:y1, x0:x1]))
+    box_px = (x1 - x0) * (y1 - y0)
+    if valid is not None:
+        box_px = max(int(np.count_nonzero(valid[y0:y1, x0:x1])), box_px // 4, 1)
+    return inside / area, min(1.0, inside / box_px)
+
+
 def mask_votes(mask: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
                min_overlap: float, valid: np.ndarray | None = None) -> list[ClassVote]:
     """Votes of one (H, W) bool mask for the detection boxes (N, 4) pixels it overlaps; one per box
@@ -60,16 +82,9 @@ def mask_votes(mask: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray, 
     h, w = mask.shape
     votes = []
     for box, cid, score in zip(np.asarray(boxes_xyxy), np.asarray(class_ids), np.asarray(scores), strict=True):
-        x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
-        x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
-        if x1 <= x0 or y1 <= y0:
-            continue
-        inside = int(np.count_nonzero(mask[y0:y1, x0:x1]))
-        box_px = (x1 - x0) * (y1 - y0)
-        if valid is not None:
-            box_px = max(int(np.count_nonzero(valid[y0:y1, x0:x1])), box_px // 4, 1)
-        overlap = (inside / area) * min(1.0, inside / box_px)
-        if overlap >= min_overlap:
+        in_share, cover = mask_box_shares(mask, area, box_pixels(box, w, h), valid)
+        overlap = in_share * cover
+        if overlap > 0 and overlap >= min_overlap:
             votes.append(ClassVote(int(cid), float(score) * overlap, float(score), overlap))
     return sorted(votes, key=lambda v: -v.weight)
 
@@ -86,13 +101,17 @@ CLASS_MAX_SIZE_M: dict[str, float] = {
 does not get that class (a track that swept across the table top is no cup)."""
 
 
-def plausible_classes(weights: Mapping[int, float], largest_side_m: float | None,
-                      names: tuple[str, ...]) -> dict[int, float]:
-    """``weights`` without the classes a fragment of ``largest_side_m`` cannot be."""
+def plausible_classes(weights: Mapping[Any, float], largest_side_m: float | None,
+                      names: tuple[str, ...] | None = None) -> dict[Any, float]:
+    """``weights`` without the classes a fragment of ``largest_side_m`` cannot be. Classes are ids
+    into ``names``, or names themselves when ``names`` is None."""
     if largest_side_m is None or not np.isfinite(largest_side_m):
         return dict(weights)
-    return {c: w for c, w in weights.items()
-            if largest_side_m <= 2.0 * CLASS_MAX_SIZE_M.get(names[c] if 0 <= c < len(names) else "", np.inf)}
+
+    def name(c: Any) -> str:
+        return c if names is None else (names[c] if 0 <= c < len(names) else "")
+
+    return {c: w for c, w in weights.items() if largest_side_m <= 2.0 * CLASS_MAX_SIZE_M.get(name(c), np.inf)}
 
 
 def tally(votes: Iterable[tuple[int, float]]) -> dict[int, float]:
@@ -103,15 +122,16 @@ def tally(votes: Iterable[tuple[int, float]]) -> dict[int, float]:
     return out
 
 
-def resolve_class(weights: Mapping[int, float], params: ClassVoteParams) -> tuple[int, float] | None:
-    """(class id, share of the votes) of the winning class, or None without enough support."""
+def resolve_class(weights: Mapping[Any, float], params: ClassVoteParams) -> tuple[Any, float] | None:
+    """(class, share of the votes) of the winning class (an id or a name, as the keys are; ties go
+    to the smallest), or None without enough support."""
     if not weights:
         return None
     total = float(sum(weights.values()))
-    cid, best = max(weights.items(), key=lambda kv: (kv[1], -kv[0]))
+    cid, best = max(sorted(weights.items()), key=lambda kv: kv[1])
     if best < params.min_support or total <= 0 or best / total < params.min_share:
         return None
-    return int(cid), best / total
+    return cid, best / total
 
 
 class ClassTally:

@@ -10,6 +10,7 @@ embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as wi
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -129,10 +130,10 @@ class DescribeStep:
             return None
         return f"the {name}" if name else "another object"
 
-    def _vote(self, problem: WindowProblem, i: int, frame: RGBDFrame, masks: dict[int, np.ndarray]) -> None:
-        """Detect in selected frame row ``i`` and let every fragment visible there vote."""
-        import time
-
+    def _vote(self, problem: WindowProblem, i: int, frame: RGBDFrame,
+              masks: dict[tuple[int, int], np.ndarray]) -> None:
+        """Detect in selected frame row ``i`` and let every fragment visible there vote; the decoded
+        masks are kept in ``masks`` under (row, column) for the describer."""
         t0 = time.perf_counter()
         dets = self.detector.detect(frame.rgb)
         self.detected_frames += 1
@@ -140,7 +141,7 @@ class DescribeStep:
         if len(dets):
             for j in np.flatnonzero(problem.visible[i]):
                 fid = int(problem.fragment_ids[j])
-                mask = masks.setdefault(int(j), self.get_mask(int(problem.obs_row[i, j])))
+                mask = masks[(i, int(j))] = self.get_mask(int(problem.obs_row[i, j]))
                 for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores,
                                     self.cfg.classes.min_overlap, valid=valid):
                     self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
@@ -163,9 +164,7 @@ class DescribeStep:
         if self.detector is not None:
             for i in sorted({int(i) for i in sel.frames} | set(by_frame)):
                 frames[i] = self.get_frame(int(problem.frame_indices[i]))
-                row_masks: dict[int, np.ndarray] = {}
-                self._vote(problem, i, frames[i], row_masks)
-                masks.update({(i, j): m for j, m in row_masks.items()})
+                self._vote(problem, i, frames[i], masks)
         for i, cols in sorted(by_frame.items()):
             frame = frames.get(i) or self.get_frame(int(problem.frame_indices[i]))
             for j in cols:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from daaam_cli.core.classes import box_pixels, mask_box_shares
 from daaam_cli.core.config_fields import doc
 from daaam_cli.mapping.segment import Segment
 from daaam_cli.models.config import DetectorConfig
@@ -55,21 +56,6 @@ class MapDetectorConfig(DetectorConfig):
     min_area_px: int = field(default=150, metadata=doc("Parts smaller than this (pixels) are not kept apart."))
     vote_min_overlap: float = field(default=0.2, metadata=doc(
         "A tracked mask votes for a box when (mask share inside) × (box share covered) is at least this."))
-
-
-def _box_ints(box: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
-    x0, y0 = max(int(np.floor(box[0])), 0), max(int(np.floor(box[1])), 0)
-    x1, y1 = min(int(np.ceil(box[2])), w), min(int(np.ceil(box[3])), h)
-    return x0, y0, x1, y1
-
-
-def _shares(mask: np.ndarray, area: int, b: tuple[int, int, int, int]) -> tuple[float, float]:
-    """(share of the mask inside box b, share of box b covered by the mask)."""
-    x0, y0, x1, y1 = b
-    if x1 <= x0 or y1 <= y0 or area == 0:
-        return 0.0, 0.0
-    inside = int(np.count_nonzero(mask[y0:y1, x0:x1]))
-    return inside / area, inside / ((x1 - x0) * (y1 - y0))
 
 
 def split_segment(mask: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> list[np.ndarray]:
@@ -132,12 +118,12 @@ def guide_segments(segments: list[Segment], rgb: np.ndarray, boxes_xyxy: np.ndar
                    cfg: MapDetectorConfig) -> tuple[list[Segment], dict[str, int]]:
     """Split and carve ``segments`` by the detection boxes (see the module docstring); counts of each."""
     h, w = rgb.shape[:2]
-    boxes = [_box_ints(b, w, h) for b in np.asarray(boxes_xyxy)]
+    boxes = [box_pixels(b, w, h) for b in np.asarray(boxes_xyxy)]
     out: list[Segment] = []
     counts = {"split": 0, "carved": 0}
     for seg in segments:
         area = int(seg.area_px)
-        shares = [_shares(seg.mask, area, b) for b in boxes]
+        shares = [mask_box_shares(seg.mask, area, b) for b in boxes]
         covered = [k for k, (in_share, cover) in enumerate(shares)
                    if cover >= cfg.split_min_box_cover and in_share >= 0.1]
         if len({int(class_ids[k]) for k in covered}) >= 2:
@@ -177,7 +163,7 @@ def box_groups(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: 
         area = int(np.count_nonzero(mask))
         best, best_k = 0.0, -1
         for k, box in enumerate(boxes):
-            in_share, cover = _shares(mask, area, _box_ints(box, w, h))
+            in_share, cover = mask_box_shares(mask, area, box_pixels(box, w, h))
             if in_share >= min_inside and cover >= min_cover and in_share * cover > best:
                 best, best_k = in_share * cover, k
             elif in_share * cover > best:  # a better box this mask does not lie inside: no group

@@ -138,11 +138,7 @@ class MergedObject:
 
 def class_name_of(weights: dict[str, float], params: ClassVoteParams | None) -> tuple[str, float] | None:
     """(class name, share) that summed ``weights`` name, or None."""
-    if not weights or params is None:
-        return None
-    names = sorted(weights)
-    found = resolve_class({k: weights[n] for k, n in enumerate(names)}, params)
-    return None if found is None else (names[found[0]], found[1])
+    return None if params is None else resolve_class(weights, params)
 
 
 DYNAMIC_CLASSES = frozenset({"person"})

@@ -65,7 +65,7 @@ def _box_pairs(run: RunDir, frag_ids: np.ndarray, obs_frame: np.ndarray, obs_fra
 
 
 def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
-    from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassTally, name_the_class
+    from daaam_cli.core.classes import ClassTally, name_the_class, plausible_classes
     from daaam_cli.describe import stage as ds
     from daaam_cli.optimize.factor_graph import Observation, optimize
     from daaam_cli.optimize.reconcile import FragmentRecord, moving_class_trajectory, reconcile
@@ -160,7 +160,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         for fid, cw in class_weights.items():  # a fragment far larger than a class's objects is not one
             side = largest.get(fid)
             if side is not None:
-                class_weights[fid] = {n: w for n, w in cw.items() if side <= 2.0 * CLASS_MAX_SIZE_M.get(n, np.inf)}
+                class_weights[fid] = plausible_classes(cw, float(side))
         box_pairs = _box_pairs(run, frag_ids, obs_frame, obs_frag, detected_frames, oc.box_group_min_frames,
                                oc.box_group_min_share)
         records = []

@@ -132,10 +132,8 @@ class MapStep:
         det = self.cfg.detector
         self.detector: Any = None
         self.detector_status: dict[str, Any] = {"ran": False, "reason": "map.detector.every_n_frames is 0"}
-        if det.every_n_frames > 0:
-            from daaam_cli.models.registry import load_detector
-
-            self.detector, self.detector_status = load_detector(det)
+        if det.every_n_frames > 0:  # loaded with the first frame that has segments (nothing to guide before)
+            self.detector_status = {"ran": False, "reason": "no frame had segments"}
         self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0}
@@ -157,6 +155,10 @@ class MapStep:
         segments = self.segmenter.segment(frame) if valid else []
         t = self._tick("segment", t)
         dets = None
+        if segments and self.detector is None and self.detector_status.get("reason") == "no frame had segments":
+            from daaam_cli.models.registry import load_detector
+
+            self.detector, self.detector_status = load_detector(self.cfg.detector)
         if self.detector is not None:
             if self._count % self.cfg.detector.every_n_frames == 0:
                 dets = self._last_dets = self.detector.detect(frame.rgb)

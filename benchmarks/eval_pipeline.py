@@ -54,10 +54,15 @@ def main() -> None:
     ap.add_argument("--segmenter", default="geometric")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--set", action="append", default=[], help="config override for `daaam run` (repeatable)")
+    ap.add_argument("--work", type=Path, default=None, help="keep the recordings and runs in this folder")
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
-    with tempfile.TemporaryDirectory(prefix="daaam_eval_") as tmp:
-        docs = {s: run_seed(s, args.preset, args.segmenter, Path(tmp), args.set) for s in seeds}
+    if args.work is not None:
+        args.work.mkdir(parents=True, exist_ok=True)
+        docs = {s: run_seed(s, args.preset, args.segmenter, args.work, args.set) for s in seeds}
+    else:
+        with tempfile.TemporaryDirectory(prefix="daaam_eval_") as tmp:
+            docs = {s: run_seed(s, args.preset, args.segmenter, Path(tmp), args.set) for s in seeds}
     header = f"{'seed':>5} " + " ".join(f"{c[0]:>9}" for c in COLUMNS) + f" {'purity':>8} {'regions':>8} {'moved':>6}"
     print(f"\npipeline vs ground truth · preset {args.preset} · segmenter {args.segmenter}"
           + (f" · {' '.join(args.set)}" if args.set else ""))

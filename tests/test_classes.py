@@ -169,6 +169,22 @@ def test_confident_different_classes_never_merge_and_the_same_class_helps():
     assert len(reconcile([a, b2], class_params=cp)) == 2  # without the shared class it stays apart
 
 
+def test_merges_compare_class_free_features():
+    """One object, one look named by the detector and one not: their class-free features agree
+    and they merge; the object's own feature (what search compares) keeps the class."""
+    cp = ClassVoteParams()
+    attr = np.array([1.0, 0.0, 0.0])  # "a cyan object about 0.75 m tall ..."
+    named = np.array([0.3, 0.954, 0.0])  # "a cyan chair ..." (cosine 0.3 to attr)
+    a = _record(0, [0, 0, 0.4], [0.5, 0.5, 0.8], [0, 1, 2], named, {"chair": 0.4})
+    b = _record(1, [0.05, 0, 0.4], [0.5, 0.5, 0.8], [50, 51], attr)
+    assert len(reconcile([a, b], class_params=cp)) == 2  # the texts with the class read as two things
+    a.match_feature = np.array([0.95, 0.312, 0.0])  # its class-free text: cosine 0.95 to b's
+    merged = reconcile([a, b], class_params=cp)
+    assert len(merged) == 1
+    both = named + attr  # the object's feature is made of the features with the class
+    assert np.allclose(merged[0].feature, both / np.linalg.norm(both))
+
+
 def test_part_of_merge_respects_classes():
     rng = np.random.default_rng(1)
     top = rng.uniform([-0.5, -0.5, 0.74], [0.5, 0.5, 0.76], size=(4000, 3))
@@ -242,6 +258,10 @@ def test_describe_step_votes_on_selected_frames_and_names_the_class():
     by_fragment = {d.fragment_id: d for d in descriptions}
     assert by_fragment[10].class_name == "person" and by_fragment[10].text.startswith("a gray person")
     assert by_fragment[11].class_name is None and "object" in by_fragment[11].text
+    # reconciliation's text is the class-free one: the same look without a detection reads alike
+    assert by_fragment[10].match_text.startswith("a gray") and "object" in by_fragment[10].match_text
+    assert "person" not in by_fragment[10].match_text
+    assert by_fragment[11].match_text == by_fragment[11].text
 
 
 def test_no_detector_weights_warns_once_and_the_step_goes_on(monkeypatch, tmp_path, caplog):
@@ -347,3 +367,17 @@ def test_search_for_a_class_word_finds_objects_of_that_class():
     assert [h["id"] for h in tools.semantic_search(graph, "a mug", embed, top_k=3)][:2] == [1, 0]
     assert [h["id"] for h in tools.semantic_search(graph, "something round", embed, top_k=3)][:2] == [0, 1]
     assert tools.semantic_search(graph, "a mug", embed, top_k=1)[0]["class_name"] == "cup"
+
+
+def test_only_describers_that_name_classes_get_a_class_free_twin():
+    from daaam_cli.models.attribute_describer import AttributeDescriber
+    from daaam_cli.models.describer import BatchingDescriber, names_classes
+
+    class _Vlm:  # describes what it sees, whatever the detector said
+        name, max_batch = "vlm", 8
+
+        def describe(self, items):
+            return ["a thing"] * len(items)
+
+    assert names_classes(AttributeDescriber()) and names_classes(BatchingDescriber(AttributeDescriber()))
+    assert not names_classes(_Vlm()) and not names_classes(BatchingDescriber(_Vlm()))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
 from daaam_cli.describe.frame_selection import FrameSelection, select_frames
 from daaam_cli.describe.windows import WindowProblem
-from daaam_cli.models.describer import DescribeItem, DescribeQueue
+from daaam_cli.models.describer import DescribeItem, DescribeQueue, names_classes
 from daaam_cli.models.detector import COCO_CLASSES
 from daaam_cli.models.registry import load_detector, make_describer
 
@@ -46,6 +46,7 @@ class DescriptionRow:
     quality: float
     text: str
     class_name: str | None = None  # the class the fragment's votes named when it was described
+    match_text: str | None = None  # the text without the class (reconciliation's feature), set by finish
 
 
 @dataclass
@@ -99,6 +100,10 @@ class DescribeStep:
         self.set_geometry(self.geometry)
         # queue key → (fragment, window, window start ns, window end ns, frame, quality, class)
         self._meta: dict[int, tuple[int, int, int, int, int, float, str | None]] = {}
+        self._names_classes = names_classes(self.describer)
+        self._twin_of: dict[int, int] = {}  # queue key of a class-free twin → its classed item's key
+        self._rows: dict[int, DescriptionRow] = {}  # classed item's key → its row, until its twin is back
+        self._class_free: dict[int, str] = {}  # classed item's key → the twin's text, until the row is back
 
     def set_geometry(self, geometry: dict[int, FragmentGeometry]) -> None:
         """The fragments' 3D context (the realtime runner updates it before each window)."""
@@ -181,19 +186,36 @@ class DescribeStep:
                     support=self._support(fid), class_name=self.class_of(fid))
                 key = self.queue.submit(item)
                 self._meta[key] = (fid, problem.window_index, start_ns, end_ns, frame.index, q, item.class_name)
+                if item.class_name is not None and self._names_classes:
+                    self._twin_of[self.queue.submit(replace(item, class_name=None))] = key
         self._collect(self.queue.flush())
         return sel
 
     def _collect(self, results: list[Any]) -> None:
         for r in results:
+            if r.key in self._twin_of:  # the class-free text of a classed item
+                main = self._twin_of.pop(r.key)
+                if main in self._rows:
+                    self._rows.pop(main).match_text = r.text
+                else:
+                    self._class_free[main] = r.text
+                continue
             fid, w, s, e, frame_index, q, cls = self._meta.pop(r.key)
-            self.descriptions.append(DescriptionRow(fid, w, s, e, frame_index, q, r.text, cls))
+            row = DescriptionRow(fid, w, s, e, frame_index, q, r.text, cls, self._class_free.pop(r.key, None))
+            if cls is not None and self._names_classes and row.match_text is None:
+                self._rows[r.key] = row
+            self.descriptions.append(row)
 
     def finish(self) -> list[DescriptionRow]:
         """Describe what is pending; descriptions made before a fragment's class was known get it
-        now (attribute descriptions name it as their noun), so their embeddings see it."""
+        now (attribute descriptions name it as their noun), so their embeddings see it. Every
+        row's ``match_text`` is its text without the class: reconciliation compares those, since
+        the class already enters it through the votes, and two looks of one object, one named
+        and one not, must not read as two things."""
         self._collect(self.queue.flush(force=True))
         for d in self.descriptions:
+            if d.match_text is None:
+                d.match_text = d.text
             if d.class_name is None:
                 d.class_name = self.class_of(d.fragment_id)
                 if d.class_name is not None:

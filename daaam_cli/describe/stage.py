@@ -19,7 +19,7 @@ from daaam_cli.core.config_fields import config_hash
 SEL_FORMAT, DESC_FORMAT, PLACE_DESC_FORMAT, CLASS_FORMAT = (
     "daaam.describe.selections", "daaam.describe.descriptions", "daaam.describe.place_descriptions",
     "daaam.describe.class_votes")
-SCHEMA_VERSION = "1.1"  # 1.1: descriptions.class_name, class_votes.parquet
+SCHEMA_VERSION = "1.2"  # 1.1: descriptions.class_name, class_votes.parquet; 1.2: match_feature
 MAJOR = 1
 OUTPUTS = [layout.DESCRIBE_SELECTIONS, layout.DESCRIBE_DESCRIPTIONS, layout.DESCRIBE_PLACES, layout.DESCRIBE_CLASSES,
            layout.DESCRIBE_SUMMARY]
@@ -93,13 +93,20 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     image_emb = make_image_embedder(cfg.describe.embedder)
     record = feature_record(text_emb, image_emb).to_dict()
     texts = [d.text for d in descriptions]
-    seen = [embedding_text(d.text, d.class_name) for d in descriptions]
-    text_vecs = text_emb.embed(seen) if texts else np.zeros((0, int(text_emb.dim)), np.float32)
+    seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
+    match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
+    unique = sorted(set(seen) | set(match))  # many descriptions read alike: embed each text once
+    unique_vecs = text_emb.embed(unique) if unique else np.zeros((0, int(text_emb.dim)), np.float32)
+    row_of = {t: k for k, t in enumerate(unique)}
+    text_vecs = unique_vecs[[row_of[t] for t in seen]] if seen else unique_vecs
+    match_vecs = unique_vecs[[row_of[t] for t in match]] if match else unique_vecs
     if int(image_emb.dim) and descriptions:
         image_vecs = image_emb.embed([(reader.get(d.frame_index).rgb, get_mask_of(d)) for d in descriptions])
         feats = fragment_feature(text_vecs, image_vecs)
+        match_feats = fragment_feature(match_vecs, image_vecs)
     else:
         feats = fragment_feature(text_vecs) if texts else text_vecs
+        match_feats = fragment_feature(match_vecs) if texts else match_vecs
     place_texts = [p.text for p in place_desc]
     place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
     t_emb = time.perf_counter()
@@ -125,6 +132,9 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         "class_name": pa.array([d.class_name for d in descriptions], pa.string()),
         "backend": pa.array([step.describer.name] * len(descriptions), pa.string()),
         "feature": pa.array([np.asarray(f, np.float32).tolist() for f in feats], pa.list_(pa.float32())),
+        "match_feature": pa.array([None if m == t else np.asarray(f, np.float32).tolist()
+                                   for f, m, t in zip(match_feats, match, seen, strict=True)],
+                                  pa.list_(pa.float32())),
     }), header(DESC_FORMAT))
     votes = step.class_votes
     write_table(run / layout.DESCRIBE_CLASSES, pa.table({

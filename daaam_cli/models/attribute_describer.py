@@ -242,6 +242,7 @@ class AttributeDescriber:
 
     name = "attributes"
     max_batch = 4096
+    names_classes = True  # a classed item reads "a white cup on ...", see models.describer.names_classes
 
     def __init__(self, namer: ColorNamer | None = None) -> None:
         self.namer = namer or default_namer()

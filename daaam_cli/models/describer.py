@@ -71,10 +71,19 @@ class Describer(Protocol):
     """Registry name of the backend (recorded with every description)."""
     max_batch: int
     """Most items the backend takes in one :meth:`describe` call."""
+    # A backend whose text depends on ``DescribeItem.class_name`` says so with a class attribute
+    # ``names_classes = True``; the describe step then also describes each classed item without
+    # its class, for the class-free feature reconciliation compares (see ``names_classes``).
 
     def describe(self, items: list[DescribeItem]) -> list[str]:
         """One description per item (same order, same length)."""
         ...
+
+
+def names_classes(describer: Describer) -> bool:
+    """Whether ``describer``'s text depends on the item's ``class_name`` (the attribute describer
+    puts the class first; a VLM describes what it sees whatever the detector said)."""
+    return bool(getattr(getattr(describer, "inner", describer), "names_classes", False))
 
 
 DescriberFactory = Callable[[DescriberConfig], Describer]

@@ -35,7 +35,12 @@ Classes (the detector's votes, :mod:`daaam_cli.core.classes`): two fragments or 
 whose votes name different classes never merge, by any of the merges above; when they name
 the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
 cup across a gap in time are described differently, but both are cups). An object's class
-is the class its fragments' summed votes name.
+is the class its fragments' summed votes name. The merge tests compare descriptions twice,
+with the class and without it (``match_feature``), and take the better cosine: a look named
+"a cyan chair" must still meet the look of the same object that no detection named ("a cyan
+object about 0.75 m tall"), and two looks both named "a brown chair" agree even where their
+attribute texts differ. The class itself enters through the votes. The object's own feature
+(what search compares) is the one with the class.
 """
 
 from __future__ import annotations
@@ -71,6 +76,7 @@ class FragmentRecord:
     points_xyz: np.ndarray | None = None  # (n, 3) world points (the map's 2 cm voxel set), optional
     points_rgb: np.ndarray | None = None  # (n, 3) their colours, 0-255
     class_weights: dict[str, float] = field(default_factory=dict)  # class name → summed vote weight
+    match_feature: np.ndarray | None = None  # the feature of the text without the class (None: ``feature``)
 
 
 @dataclass
@@ -193,7 +199,7 @@ def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams,
         return None
     ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
     same_class = ca is not None and cb is not None and ca[0] == cb[0]
-    cos = float(a.feature @ b.feature / max(np.linalg.norm(a.feature) * np.linalg.norm(b.feature), 1e-12))
+    cos = feature_cosine(a, b)
     if cos < p.min_cosine - (p.same_class_cosine_relief if same_class else 0.0):
         return None
     ea = np.maximum(a.bbox_max_xyz - a.bbox_min_xyz, 1e-3)
@@ -216,6 +222,15 @@ def _surface(f: FragmentRecord) -> int:
 
 def _cosine(a: np.ndarray, b: np.ndarray) -> float:
     return float(a @ b / max(np.linalg.norm(a) * np.linalg.norm(b), 1e-12))
+
+
+def feature_cosine(a: FragmentRecord, b: FragmentRecord) -> float:
+    """How alike two fragments' descriptions are: the better of the cosine of their features and
+    that of their class-free features (see the module docstring)."""
+    cos = _cosine(a.feature, b.feature)
+    ma = a.feature if a.match_feature is None else a.match_feature
+    mb = b.feature if b.match_feature is None else b.match_feature
+    return max(cos, _cosine(ma, mb)) if ma is not a.feature or mb is not b.feature else cos
 
 
 def _chroma(rgb: np.ndarray | None) -> np.ndarray | None:
@@ -252,7 +267,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             fb = fragments[b]
             if b == a or (len(fb.points_xyz), b) <= (len(fa.points_xyz), a):  # parents are larger
                 continue
-            if _cosine(fa.feature, fb.feature) < p.part_min_cosine or _class_conflict(fa, fb, cp):
+            if feature_cosine(fa, fb) < p.part_min_cosine or _class_conflict(fa, fb, cp):
                 continue
             ca, cb = chroma[a], chroma[b]
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:

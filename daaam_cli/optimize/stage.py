@@ -37,6 +37,14 @@ def intervals_from_stamps(t_s: np.ndarray, gap_s: float) -> list[tuple[float, fl
     return [(float(t[s]), float(t[e])) for s, e in zip(starts, ends, strict=True)]
 
 
+def _mean_feature(rows: list[Any]) -> np.ndarray | None:
+    """The L2-normalised mean of a fragment's description features, or None without any."""
+    if not rows:
+        return None
+    mean = np.mean([np.asarray(r, dtype=np.float64) for r in rows], axis=0)
+    return mean / max(float(np.linalg.norm(mean)), 1e-12)
+
+
 def _box_pairs(run: RunDir, frag_ids: np.ndarray, obs_frame: np.ndarray, obs_frag: np.ndarray,
                detected_frames: set[int], min_frames: int, min_share: float) -> list[tuple[int, int]]:
     """Index pairs of fragments the map's detector saw inside one box in at least ``min_frames``
@@ -139,6 +147,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         d_s = sec(desc.column("window_start_ns").to_pylist())
         d_e = sec(desc.column("window_end_ns").to_pylist())
         d_feat = desc.column("feature").to_pylist()
+        # reconciliation compares class-free features (descriptions 1.2); older runs have only one
+        d_match = desc.column("match_feature").to_pylist() if "match_feature" in desc.column_names else d_feat
         votes_by_fragment = ClassTally()
         detected_frames: set[int] = set()
         for votes_path, fmt, major in ((run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR),
@@ -166,11 +176,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         records = []
         for k, fid in enumerate(frag_ids):
             rows = np.flatnonzero(d_frag == fid)
-            feats = [np.asarray(d_feat[r], dtype=np.float64) for r in rows]
-            feature = None
-            if feats:
-                feature = np.mean(feats, axis=0)
-                feature /= max(np.linalg.norm(feature), 1e-12)
+            feature = _mean_feature([d_feat[r] for r in rows])
+            match_feature = _mean_feature([d_feat[r] if d_match[r] is None else d_match[r] for r in rows])
             orow = np.flatnonzero(obs_frag == fid)
             t_obs = sec(obs_stamp[orow])
             traj_rows = []
@@ -185,6 +192,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             records.append(FragmentRecord(
                 fragment_id=int(fid), centroid_xyz=centroids[k] + delta[k], bbox_min_xyz=bmin[k] + delta[k],
                 bbox_max_xyz=bmax[k] + delta[k], frames=np.unique(obs_frame[orow]), feature=feature,
+                match_feature=match_feature,
                 descriptions=[(d_text[r], float(d_s[r]), float(d_e[r])) for r in rows],
                 timeline=intervals_from_stamps(t_obs, oc.timeline_gap_s),
                 first_seen_s=float(t_obs.min()) if t_obs.size else 0.0,

@@ -10,19 +10,30 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import textwrap
 import types
 import typing
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
 from daaam_cli.core.config_fields import config_hash, doc, to_dict
 from daaam_cli.errors import ConfigError
 
-__all__ = ["CONFIG_DIR", "DEFAULT_CONFIG_PATH", "config_hash", "describe_fields", "doc", "load_config",
-           "parse_override", "to_dict"]
+__all__ = ["CONFIG_DIR", "DEFAULT_CONFIG_PATH", "config_hash", "defaults_yaml", "describe_fields", "doc",
+           "load_config", "packaged_configs", "parse_override", "to_dict"]
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-DEFAULT_CONFIG_PATH = CONFIG_DIR / "default.yaml"
+CONFIG_DIR: Traversable = resources.files("daaam_cli").joinpath("configs")
+"""The packaged configs (package data, so a wheel has them): ``default.yaml``, the simulator
+presets ``sim_<name>.yaml``, ``handheld.yaml``. The checkout's top-level ``configs/`` points here."""
+DEFAULT_CONFIG_PATH: Traversable = CONFIG_DIR.joinpath("default.yaml")
+
+
+def packaged_configs(prefix: str = "") -> list[str]:
+    """Names (without ``.yaml``) of the packaged configs whose names start with ``prefix``."""
+    return sorted(f.name[:-len(".yaml")] for f in CONFIG_DIR.iterdir()
+                  if f.name.endswith(".yaml") and f.name.startswith(prefix) and f.is_file())
 
 
 def _type_name(tp: Any) -> str:
@@ -128,7 +139,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return parts, value
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
+def _read_yaml(path: Path | Traversable) -> dict[str, Any]:
     import yaml
 
     if not path.is_file():
@@ -167,12 +178,12 @@ def load_config(
 ) -> Any:
     """Build a :class:`DaaamConfig` from defaults, an optional YAML file and overrides.
 
-    ``configs/default.yaml`` is always read first; ``path`` (if given) is merged on top,
+    The packaged ``configs/default.yaml`` is always read first; ``path`` (if given) is merged on top,
     then ``base`` (e.g. a resolved config saved in a run directory), then ``overrides``.
     """
     from daaam_cli.config_schema import DaaamConfig
 
-    data = _read_yaml(DEFAULT_CONFIG_PATH) if DEFAULT_CONFIG_PATH.exists() else {}
+    data = _read_yaml(DEFAULT_CONFIG_PATH)
     if base:  # a run's saved config: written by daaam, possibly an older one
         import logging
 
@@ -208,3 +219,40 @@ def describe_fields(cls: type, prefix: str = "") -> list[tuple[str, str, str]]:
             )
             rows.append((key, repr(default), f.metadata.get("doc", "")))
     return rows
+
+
+def defaults_yaml() -> str:
+    """The packaged ``default.yaml``: every key of :class:`DaaamConfig` with its default and its
+    documentation as a comment (``daaam config defaults`` prints it; a test checks the file
+    is this text, so the YAML and the dataclasses never drift apart)."""
+    import yaml
+
+    from daaam_cli.config_schema import DaaamConfig
+
+    lines = ["# daaam default configuration: every key, its default and what it means.",
+             "# Generated from the dataclasses (daaam_cli/<stage>/config.py) by `daaam config defaults`;",
+             "# edit those, not this file. A config given with --config only needs the keys it changes."]
+
+    def emit(cls: type, indent: int) -> None:
+        hints = typing.get_type_hints(cls)
+        pad = "  " * indent
+        defaults = cls()
+        for f in dataclasses.fields(cls):
+            text = f.metadata.get("doc", "")
+            if dataclasses.is_dataclass(hints[f.name]):
+                if text:
+                    lines.extend(pad + "# " + t for t in textwrap.wrap(text, 100 - len(pad)))
+                lines.append(f"{pad}{f.name}:")
+                emit(hints[f.name], indent + 1)
+                continue
+            value = to_dict(defaults)[f.name] if dataclasses.is_dataclass(defaults) else None
+            dumped = yaml.safe_dump(value, default_flow_style=True, width=10**6).strip()
+            if dumped.endswith("\n..."):
+                dumped = dumped[:-4].strip()
+            dumped = dumped.removesuffix("...").strip()
+            if text:
+                lines.extend(pad + "# " + t for t in textwrap.wrap(text, 100 - len(pad)))
+            lines.append(f"{pad}{f.name}: {dumped}")
+
+    emit(DaaamConfig, 0)
+    return "\n".join(lines) + "\n"

@@ -18,9 +18,17 @@ from daaam_cli.errors import ArtifactError, ConfigError
 
 
 def test_default_config_loads_and_matches_dataclass_defaults():
+    from daaam_cli.config_schema import DaaamConfig
+    from daaam_cli.configuration import DEFAULT_CONFIG_PATH, defaults_yaml
+
     cfg = load_config()
     assert cfg.ingest.sync_tolerance_s == 0.02
     assert cfg.runtime.seed == 0
+    assert cfg == DaaamConfig()  # the packaged YAML and the dataclasses say the same ...
+    # ... because the YAML is generated from them, every key with its documentation
+    assert DEFAULT_CONFIG_PATH.read_text() == defaults_yaml(), (
+        "daaam_cli/configs/default.yaml is out of date: `daaam config defaults > daaam_cli/configs/default.yaml`")
+    assert "# Keep every n-th synchronised frame." in defaults_yaml()
 
 
 def test_unknown_key_suggests_nearest(tmp_path):

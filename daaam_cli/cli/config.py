@@ -21,6 +21,16 @@ def config_show(*, opts: GlobalOptions) -> None:
     out.print(yaml.safe_dump(to_dict(opts.load_config()), sort_keys=False), end="")
 
 
+@config_app.command("defaults")
+@command
+def config_defaults(*, opts: GlobalOptions) -> None:
+    """Print every key with its default and documentation, as YAML (the packaged default.yaml)."""
+    from daaam_cli.cli.console import out
+    from daaam_cli.configuration import defaults_yaml
+
+    out.file.write(defaults_yaml())
+
+
 @config_app.command("keys")
 @command
 def config_keys(*, opts: GlobalOptions) -> None:

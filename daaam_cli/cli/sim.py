@@ -24,7 +24,7 @@ def sim(
     preset: Annotated[Optional[str], typer.Option("--preset", help="configs/sim_NAME.yaml: small, apartment, long, replica.")] = None,
     mesh: Annotated[Optional[Path], typer.Option("--mesh", help="Render this mesh (vertex colours) instead of a procedural scene.")] = None,
     trajectory: Annotated[Optional[Path], typer.Option("--trajectory", help="With --mesh: camera-to-world poses, 16 numbers a line (Replica traj.txt).")] = None,
-    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="With --mesh: stop after N poses.")] = None,
+    max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after N frames (a quick recording).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:

@@ -73,4 +73,5 @@ class SimConfig:
         "With mesh_path: camera-to-world poses, one row-major 4x4 (16 numbers) per line (Replica traj.txt)."))
     trajectory_stride: int = field(default=1, metadata=doc("With mesh_path: use every n-th pose."))
     max_frames: int | None = field(default=None, metadata=doc(
-        "With mesh_path: stop after this many frames (None: the whole trajectory)."))
+        "Stop after this many frames (None: the whole recording or trajectory); the ground truth covers "
+        "the frames rendered."))

@@ -136,6 +136,8 @@ def build_ground_truth(*, scene: Scene, person: Person | None, agent: list[dict]
                                   "end_s": _r(w.t1, 6), "room": room.name if room else None,
                                   "path_xy": [_xyz(p) for p in w.points_xy]})
     event_records.sort(key=lambda e: (e.get("t_s", e.get("start_s", 0.0)), e["object_id"]))
+    if frame_times:  # a recording cut short (sim.max_frames) shows only the events before its end
+        event_records = [e for e in event_records if e.get("t_s", e.get("start_s", 0.0)) <= frame_times[-1]]
     return {
         "format": FORMAT,
         "schema_version": SCHEMA_VERSION,

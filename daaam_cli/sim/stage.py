@@ -57,9 +57,9 @@ def sim_section(cfg: Any) -> SimConfig:
 
 
 def known_presets() -> list[str]:
-    from daaam_cli.configuration import CONFIG_DIR
+    from daaam_cli.configuration import packaged_configs
 
-    return sorted(p.stem[len("sim_"):] for p in CONFIG_DIR.glob("sim_*.yaml"))
+    return [name[len("sim_"):] for name in packaged_configs("sim_")]
 
 
 def load_preset(name: str) -> dict[str, Any]:
@@ -68,7 +68,7 @@ def load_preset(name: str) -> dict[str, Any]:
 
     from daaam_cli.configuration import CONFIG_DIR
 
-    path = CONFIG_DIR / f"sim_{name}.yaml"
+    path = CONFIG_DIR.joinpath(f"sim_{name}.yaml")
     if not path.is_file():
         raise ConfigError(f"unknown sim preset '{name}'; known: {', '.join(known_presets())} (files configs/sim_NAME.yaml)")
     data = yaml.safe_load(path.read_text()) or {}
@@ -154,6 +154,8 @@ def run_sim(out_dir: Path, cfg: Any, force: bool = False,
 
     world = build_world(sim)
     scene, person, frame_times = world.scene, world.person, world.frame_times
+    if sim.max_frames is not None:  # the first frames only: a quick recording of the same world
+        frame_times = frame_times[:max(int(sim.max_frames), 1)]
     room_names = [r.name for r in scene.rooms]
     visibility = VisibilityTracker(world.max_id, sim.visibility_min_pixels)
     agent: list[dict] = []

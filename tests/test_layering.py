@@ -28,7 +28,9 @@ RULES: dict[str, tuple[tuple[str, ...] | None, tuple[str, ...]]] = {
     "artifacts": (None, STAGES + ("models",) + CLI + RUNNERS),
     "sources": (None, STAGES + ("models",) + CLI + RUNNERS),
     "models": (None, STAGES + CLI + RUNNERS),
-    **{stage: (None, CLI + RUNNERS) for stage in STAGES},
+    **{stage: (None, CLI + RUNNERS + ("serve",)) for stage in STAGES},
+    # the memory as a service: the query layer's tools over a loaded graph, below the CLI
+    "serve": (None, CLI + RUNNERS + tuple(s for s in STAGES if s != "query")),
 }
 
 

@@ -46,10 +46,11 @@ def write_bytes_atomic(dest: Path | str, data: bytes) -> None:
 
 
 def write_json_atomic(dest: Path | str, data: Any) -> None:
-    write_text_atomic(dest, json.dumps(data, indent=2, sort_keys=False, default=_json_default) + "\n")
+    write_text_atomic(dest, json.dumps(data, indent=2, sort_keys=False, default=json_default) + "\n")
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """``json.dumps``'s ``default`` for numpy scalars and arrays and paths."""
     import numpy as np
 
     if isinstance(obj, np.generic):

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
 from daaam_cli import __version__
 from daaam_cli.cli.options import GlobalOptions, command
+from daaam_cli.cli.query import ServerOpt
 
 eval_app = typer.Typer(help="Score answers and memories: NaVQA / OC-NaVQA, agent runs, memory metrics.",
                        no_args_is_help=True)
@@ -164,6 +165,7 @@ def eval_run(
         help="Cut the memory to each question's current time (DAAAM).")] = True,
     out_dir: Annotated[Optional[Path], typer.Option(
         "--out", metavar="DIR", help="Output folder (default RUN/eval/run-<timestamp>/).")] = None,
+    server: ServerOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the metrics JSON to stdout.")] = False,
     *,
     opts: GlobalOptions,
@@ -179,16 +181,23 @@ def eval_run(
     from daaam_cli.query.agent import ChatClient, resolve_endpoint
     from daaam_cli.query.embedding import query_embedder
 
-    graph = load_scene_graph(Path(run))
     cfg = opts.load_config_for(run_dir_of(Path(run)))
+    if server is not None:  # the memory a running `daaam serve --transport rest` holds
+        from daaam_cli.serve.client import RemoteMemory
+
+        graph: Any = RemoteMemory(server)
+        embed, where = None, f"{server} ({graph.scene_graph})"
+    else:
+        graph = load_scene_graph(Path(run))
+        embed, where = query_embedder(graph, cfg), str(scene_graph_path(Path(run)))
     client = ChatClient(resolve_endpoint(cfg.query))  # fails fast when no endpoint is configured
     if out_dir is None:
         base = run_dir_of(Path(run)) or scene_graph_path(Path(run)).parent
         out_dir = base / "eval" / f"run-{dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    doc = run_question_set(graph, questions, query_embedder(graph, cfg), cfg.query, out_dir, limit=limit,
+    doc = run_question_set(graph, questions, embed, cfg.query, out_dir, limit=limit,
                            answer_type_given=answer_type_given, temporal_filtering=temporal_filtering,
                            client=client, producer=f"daaam {__version__}",
-                           scene_graph=str(scene_graph_path(Path(run))),
+                           scene_graph=where,
                            progress=lambda items, what, total: track(items, what, total=total))
     if as_json:
         typer.echo(json.dumps(doc, indent=2))

@@ -21,6 +21,7 @@ from daaam_cli.cli.config import config_app
 from daaam_cli.cli.evaluate import eval_app
 from daaam_cli.cli.models import models_app
 from daaam_cli.cli.query import query_app
+from daaam_cli.cli.serve import serve_app
 from daaam_cli.cli.sim import sim_app
 from daaam_cli.cli.stages import stages_app
 
@@ -36,6 +37,7 @@ app = typer.Typer(
 app.add_typer(stages_app)
 app.add_typer(sim_app)
 app.add_typer(query_app)
+app.add_typer(serve_app)
 app.add_typer(eval_app, name="eval", rich_help_panel="Evaluation")
 app.add_typer(config_app, name="config", rich_help_panel="Utilities")
 app.add_typer(models_app, name="models", rich_help_panel="Utilities")

@@ -18,6 +18,10 @@ RunArg = Annotated[Path, typer.Argument(help="Run directory, or a scene_graph.js
 AtOpt = Annotated[Optional[float], typer.Option(
     "--at", metavar="SECONDS", help="See only what had been observed by then (seconds from start).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the results as JSON on stdout.")]
+ServerOpt = Annotated[Optional[str], typer.Option(
+    "--server", metavar="URL", help="Use the memory of a running `daaam serve RUN --transport rest` (e.g. "
+                                    "http://127.0.0.1:8765) instead of loading RUN's graph; RUN still gives the "
+                                    "config and where outputs go.")]
 
 
 def _memory(run: Path, opts: GlobalOptions) -> tuple:
@@ -157,6 +161,7 @@ def query(
     out_file: Annotated[Optional[Path], typer.Option(
         "--out", metavar="FILE", help="Where to save answer, tool trace and token usage "
                                       "(default RUN/query/<timestamp>.json).")] = None,
+    server: ServerOpt = None,
     as_json: JsonOpt = False,
     *,
     opts: GlobalOptions,
@@ -176,11 +181,18 @@ def query(
         raise InputError(f"--type '{answer_type}' is unknown; expected one of {', '.join(ANSWER_TYPES)}")
     if not question.strip():
         raise InputError("the question is empty")
-    graph, cfg = _memory(run, opts)
+    if server is not None:  # the memory a running `daaam serve --transport rest` holds
+        from daaam_cli.serve.client import RemoteMemory
+
+        cfg = opts.load_config_for(run_dir_of(Path(run)))
+        memory = RemoteMemory(server)
+        embed, where = None, f"{server} ({memory.scene_graph})"
+    else:
+        memory, cfg = _memory(run, opts)
+        embed, where = query_embedder(memory, cfg), str(scene_graph_path(Path(run)))
     client = ChatClient(resolve_endpoint(cfg.query))  # fails fast when no endpoint is configured
-    result = run_agent(graph, question, query_embedder(graph, cfg), cfg.query, at_s=at, expected_type=answer_type,
-                       client=client)
-    doc = {**result.to_dict(), "producer": f"daaam {__version__}", "scene_graph": str(scene_graph_path(Path(run))),
+    result = run_agent(memory, question, embed, cfg.query, at_s=at, expected_type=answer_type, client=client)
+    doc = {**result.to_dict(), "producer": f"daaam {__version__}", "scene_graph": where,
            "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds")}
     if out_file is None:
         base = run_dir_of(Path(run)) or scene_graph_path(Path(run)).parent

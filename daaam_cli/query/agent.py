@@ -25,8 +25,7 @@ from dataclasses import dataclass, field
 from http.client import HTTPException
 from typing import Any
 
-import numpy as np
-
+from daaam_cli.artifacts.atomic import json_default
 from daaam_cli.core.scene_graph import SceneGraph
 from daaam_cli.errors import DaaamError, EndpointError, InputError
 from daaam_cli.query import tools
@@ -207,9 +206,30 @@ def _fn(name: str, description: str, properties: dict[str, Any], required: list[
         "type": "object", "properties": properties, "required": required, "additionalProperties": False}}}
 
 
-def tool_schemas(cfg: QueryConfig | None = None) -> list[dict[str, Any]]:
-    """The five memory tools of appendix B as OpenAI ``function`` tools."""
+AT_S = {"type": "number", "minimum": 0, "description": (
+    "See only what had been observed by then: seconds from the start of the recording (default: all of it).")}
+NUM_POSES = {"type": "integer", "minimum": 1, "maximum": 1000, "description": "How many equally spaced poses."}
+
+
+def tool_schemas(cfg: QueryConfig | None = None, *, with_time: bool = False) -> list[dict[str, Any]]:
+    """The five memory tools of appendix B as OpenAI ``function`` tools.
+
+    ``with_time`` (a server's tools, :mod:`daaam_cli.serve`): every tool also takes ``at_s``
+    and ``agent_trajectory`` takes ``num_poses``; the agent loop instead cuts the memory to the
+    question's time itself, so its model never sees them."""
     cfg = cfg or QueryConfig()
+    schemas = _tool_schemas(cfg)
+    if with_time:
+        for schema in schemas:
+            props = schema["function"]["parameters"]["properties"]
+            if schema["function"]["name"] == "agent_trajectory":
+                props["num_poses"] = {**NUM_POSES, "description": f"How many equally spaced poses (default "
+                                                                  f"{cfg.trajectory_poses})."}
+            props["at_s"] = dict(AT_S)
+    return schemas
+
+
+def _tool_schemas(cfg: QueryConfig) -> list[dict[str, Any]]:
     return [
         _fn("semantic_search",
             f"Find the objects whose descriptions best match a natural-language subject (cosine similarity of "
@@ -268,33 +288,62 @@ def answer_schema(expected_type: str | None) -> dict[str, Any]:
 
 
 class ToolBox:
-    """Executes the model's tool calls against one (already temporally cut) scene graph."""
+    """Executes tool calls against one scene graph.
 
-    def __init__(self, graph: SceneGraph, embed: tools.EmbedFn, cfg: QueryConfig | None = None):
+    The agent's toolbox holds a graph already cut to the question's time. A server's
+    (``with_time``) holds the whole graph and takes ``at_s`` (and ``num_poses``) per call, as
+    :func:`tool_schemas` with ``with_time`` says; it is strict: an argument no schema names is
+    an error, and so is a time past the end of the recording.
+    """
+
+    def __init__(self, graph: SceneGraph, embed: tools.EmbedFn, cfg: QueryConfig | None = None, *,
+                 with_time: bool = False):
         self.graph = graph
         self.embed = embed
         self.cfg = cfg or QueryConfig()
+        self.with_time = with_time
         self.index = tools.FeatureIndex(graph.objects)
+        self._schemas = {t["function"]["name"]: t["function"]["parameters"]
+                         for t in tool_schemas(self.cfg, with_time=with_time)}
+
+    def _at(self, args: Mapping[str, Any]) -> float | None:
+        if not self.with_time or args.get("at_s") is None:
+            return None
+        at = _float(args, "at_s")
+        end = self.graph.duration_s
+        if at < 0:
+            raise InputError(f"argument 'at_s' must be seconds from the start of the recording (>= 0), found {at:g}")
+        if self.graph.agent and at > end + 1e-6:
+            raise InputError(f"argument 'at_s' is {at:g} s, past the end of the recording ({end:.2f} s)")
+        return at
 
     def run(self, name: str, args: Mapping[str, Any]) -> Any:
         """The tool's result; a bad argument or unknown tool raises :class:`InputError`."""
         cfg = self.cfg
+        schema = self._schemas.get(name)
+        if schema is None:
+            known = ", ".join(self._schemas) + ("" if self.with_time else ", answer")
+            raise InputError(f"unknown tool '{name}'; the tools are: {known}")
+        if self.with_time:
+            extra = sorted(set(args) - set(schema["properties"]))
+            if extra:
+                raise InputError(f"tool '{name}' takes no argument {', '.join(repr(k) for k in extra)}; its arguments "
+                                 f"are: {', '.join(schema['properties']) or 'none'}")
+        at = self._at(args)
         if name == "semantic_search":
             return tools.semantic_search(self.graph, _str(args, "query"), self.embed,
-                                         top_k=_int(args, "top_k", cfg.top_k), index=self.index)
+                                         top_k=_int(args, "top_k", cfg.top_k), at_s=at, index=self.index)
         if name == "fragments_in_radius":
             return tools.fragments_in_radius(self.graph, _vec3(args, "position"),
-                                             radius_m=_float(args, "radius", cfg.radius_m))
+                                             radius_m=_float(args, "radius", cfg.radius_m), at_s=at)
         if name == "region_information":
-            return tools.region_information(self.graph)
+            return tools.region_information(self.graph, at_s=at)
         if name == "objects_in_region":
             return tools.objects_in_region(self.graph, _int(args, "region_id"), _str(args, "query"), self.embed,
-                                           top_k=_int(args, "top_k", cfg.top_k))
-        if name == "agent_trajectory":
-            return tools.agent_trajectory(self.graph, _float(args, "start_s"), _float(args, "end_s"),
-                                          num_poses=cfg.trajectory_poses)
-        known = ", ".join(t["function"]["name"] for t in tool_schemas(cfg)) + ", answer"
-        raise InputError(f"unknown tool '{name}'; the tools are: {known}")
+                                           top_k=_int(args, "top_k", cfg.top_k), at_s=at)
+        num = _int(args, "num_poses", cfg.trajectory_poses) if self.with_time else cfg.trajectory_poses
+        return tools.agent_trajectory(self.graph, _float(args, "start_s"), _float(args, "end_s"),
+                                      num_poses=num, at_s=at)
 
 
 _MISSING = object()
@@ -503,17 +552,22 @@ def question_time_s(question: str) -> float | None:
     return float(m.group(1)) if m else None
 
 
-def build_prompt(graph: SceneGraph, question: str, at_s: float | None, expected_type: str | None) -> str:
-    """The user message: DAAAM's prefix (current time, robot position) unless present, then the question."""
+def prompt_context(graph: SceneGraph, at_s: float | None) -> tuple[float, list[float] | None]:
+    """(current time s, robot position [x, y, z] or None) for the prompt: ``at_s``, else the end of
+    the recording; the last pose by then."""
+    now = at_s if at_s is not None else (graph.duration_s or max((o.last_seen_s for o in graph.objects),
+                                                                    default=0.0))
+    poses = [a for a in graph.agent if a.t_s <= now] or graph.agent[:1]
+    return float(now), ([float(x) for x in poses[-1].position_xyz] if poses else None)
+
+
+def build_prompt(graph: SceneGraph | Any, question: str, at_s: float | None, expected_type: str | None) -> str:
+    """The user message: DAAAM's prefix (current time, robot position) unless present, then the question.
+    ``graph``: the scene graph, or a running server's memory (its ``prompt_context``)."""
     text = question.strip()
     if question_time_s(text) is None:
-        now = at_s if at_s is not None else (graph.duration_s or max((o.last_seen_s for o in graph.objects),
-                                                                        default=0.0))
-        here = ""
-        poses = [a for a in graph.agent if a.t_s <= now] or graph.agent[:1]
-        if poses:
-            xyz = ", ".join(f"{float(x):.2f}" for x in poses[-1].position_xyz)
-            here = f" and you are located at [{xyz}]"
+        now, xyz = prompt_context(graph, at_s) if isinstance(graph, SceneGraph) else graph.prompt_context(at_s)
+        here = "" if xyz is None else " and you are located at [" + ", ".join(f"{x:.2f}" for x in xyz) + "]"
         text = f"The current time is {now:.2f} seconds from start{here}. \n {text}"
     if expected_type is not None:
         text += f"\n\nAnswer type: {expected_type} ({_TYPE_HINT[expected_type]})."
@@ -552,21 +606,17 @@ def _parse_arguments(raw: Any) -> dict[str, Any]:
 
 
 def _compact(result: Any) -> str:
-    return json.dumps(result, separators=(",", ":"), default=_json_default)
+    return json.dumps(result, separators=(",", ":"), default=json_default)
 
 
-def _json_default(obj: Any) -> Any:
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def run_agent(graph: SceneGraph, question: str, embed: tools.EmbedFn, cfg: QueryConfig | None = None, *,
+def run_agent(graph: SceneGraph | Any, question: str, embed: tools.EmbedFn | None, cfg: QueryConfig | None = None, *,
               at_s: float | None = None, expected_type: str | None = None, client: ChatClient | None = None,
               temporal_filtering: bool = True) -> AgentResult:
     """Answer ``question`` with the tool-calling loop.
+
+    ``graph``: the scene graph (with ``embed``, the query embedder), or a running server's
+    memory (:class:`daaam_cli.serve.client.RemoteMemory`: its ``toolbox(at_s, cfg)`` and
+    ``prompt_context(at_s)``; ``embed`` unused).
 
     ``at_s``: the question's current time in seconds from start (None: read from a
     "The current time is … seconds from start" prefix, else the end of the recording). With
@@ -581,9 +631,13 @@ def run_agent(graph: SceneGraph, question: str, embed: tools.EmbedFn, cfg: Query
     client = client or ChatClient(resolve_endpoint(cfg))
     if at_s is None:
         at_s = question_time_s(question)
-    memory = graph.at(at_s) if (temporal_filtering and at_s is not None) else graph
-    toolbox = ToolBox(memory, embed, cfg)
-    prompt = build_prompt(graph, question, at_s, expected_type)
+    cut_at = at_s if temporal_filtering else None
+    if isinstance(graph, SceneGraph):
+        toolbox: Any = ToolBox(graph.at(cut_at) if cut_at is not None else graph, embed, cfg)
+        prompt = build_prompt(graph, question, at_s, expected_type)
+    else:  # a running server's memory (daaam_cli.serve.client.RemoteMemory)
+        toolbox = graph.toolbox(cut_at, cfg)
+        prompt = build_prompt(graph, question, at_s, expected_type)
     all_tools = [*tool_schemas(cfg), answer_schema(expected_type)]
     messages: list[dict[str, Any]] = [{"role": "system", "content": _SYSTEM_PROMPT},
                                       {"role": "user", "content": prompt}]

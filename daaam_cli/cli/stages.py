@@ -12,6 +12,55 @@ from daaam_cli.cli.options import GlobalOptions, command
 stages_app = typer.Typer()
 
 PIPELINE = "Pipeline stages"
+RUNS_DIR = Path("runs")
+OutOpt = Annotated[Optional[Path], typer.Option(
+    "--out", "-o", help="With a recording as RUN: the run directory (default runs/<recording name>/).")]
+
+
+def is_run_dir(path: Path) -> bool:
+    from daaam_cli.artifacts import layout
+
+    return (Path(path) / layout.RUN_JSON).is_file()
+
+
+def resolve_run(arg: Path, out: Optional[Path], stage: str, opts: GlobalOptions) -> Path:
+    """The run directory a stage command works on. ``arg`` is a run directory, or a recording
+    (bag, MCAP, dataset folder): then the stages before ``stage`` run on it into ``out``
+    (default ``runs/<recording name>``) first, and the command goes on with that run."""
+    from daaam_cli.cli.console import console
+    from daaam_cli.errors import InputError
+
+    arg = Path(arg)
+    if is_run_dir(arg):
+        if out is not None and Path(out).resolve() != arg.resolve():
+            raise InputError(f"'{arg}' is a run directory; --out is only for a recording given as RUN")
+        return arg
+    from daaam_cli.sources.registry import detect_format
+
+    try:
+        detect_format(arg)
+    except InputError as exc:
+        if arg.is_dir() and not any(arg.iterdir()):
+            raise InputError(f"'{arg}' is an empty folder, neither a run directory (with run.json) nor a recording")
+        raise InputError(f"'{arg}' is neither a run directory (with run.json) nor a recording: {exc}") from None
+    if out is None:
+        out = RUNS_DIR / (arg.stem if arg.is_file() else arg.resolve().name)
+        console.print(f"{arg} is a recording: running into {out} (choose another folder with --out)", soft_wrap=True)
+    if is_run_dir(out) or not Path(out).exists() or not any(Path(out).iterdir()):
+        from daaam_cli.batch import STAGE_ORDER, stage_runner
+        from daaam_cli.cli.summaries import PipelineProgress
+
+        cfg = opts.load_config_for(out)
+        before = STAGE_ORDER[:STAGE_ORDER.index(stage)]
+        with PipelineProgress(Path(out), final=False) as progress:
+            for name in before:
+                progress.update(name, "start", None)
+                runner = stage_runner(name)
+                outcome = runner(arg, Path(out), cfg, force=opts.force) if name == "ingest" else \
+                    runner(Path(out), cfg, force=opts.force)
+                progress.update(name, "done", outcome)
+        return Path(out)
+    raise InputError(f"--out '{out}' exists and is not a run directory; choose another folder")
 
 
 @stages_app.command(rich_help_panel=PIPELINE)
@@ -50,7 +99,8 @@ def ingest(
 @stages_app.command("map", rich_help_panel=PIPELINE)
 @command
 def map_(
-    run: Annotated[Path, typer.Argument(help="Run directory (after ingest).")],
+    run: Annotated[Path, typer.Argument(help="Run directory (after ingest), or a recording (ingest runs first).")],
+    out: OutOpt = None,
     debug_images: Annotated[Optional[int], typer.Option(
         "--debug-images", help="Write N overlay pictures of fragments and track ids to RUN/map/debug/.")] = None,
     segmenter: Annotated[Optional[str], typer.Option(
@@ -62,6 +112,7 @@ def map_(
     from daaam_cli.cli.summaries import print_map_summary
     from daaam_cli.mapping.stage import run_map
 
+    run = resolve_run(run, out, "map", opts)
     cfg = opts.load_config_for(run)
     if segmenter is not None:
         cfg.map.segmenter.name = segmenter
@@ -72,7 +123,8 @@ def map_(
 @stages_app.command(rich_help_panel=PIPELINE)
 @command
 def describe(
-    run: Annotated[Path, typer.Argument(help="Run directory (after map).")],
+    run: Annotated[Path, typer.Argument(help="Run directory (after map), or a recording (the stages before run first).")],
+    out: OutOpt = None,
     describer: Annotated[Optional[str], typer.Option(
         "--describer", help="attributes (default), dam, hf or openai.")] = None,
     *,
@@ -82,6 +134,7 @@ def describe(
     from daaam_cli.cli.summaries import print_describe_summary
     from daaam_cli.describe.stage import run_describe
 
+    run = resolve_run(run, out, "describe", opts)
     cfg = opts.load_config_for(run)
     if describer is not None:
         cfg.describe.describer.backend = describer
@@ -91,30 +144,33 @@ def describe(
 
 @stages_app.command(rich_help_panel=PIPELINE)
 @command
-def optimize(run: Annotated[Path, typer.Argument(help="Run directory (after describe).")], *,
-             opts: GlobalOptions) -> None:
+def optimize(run: Annotated[Path, typer.Argument(help="Run directory (after describe), or a recording.")],
+             out: OutOpt = None, *, opts: GlobalOptions) -> None:
     """Factor-graph optimisation of node positions and reconciliation of fragments."""
     from daaam_cli.cli.summaries import print_stage_result
     from daaam_cli.optimize.stage import run_optimize
 
+    run = resolve_run(run, out, "optimize", opts)
     print_stage_result("optimize", run_optimize(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
 
 
 @stages_app.command(rich_help_panel=PIPELINE)
 @command
-def cluster(run: Annotated[Path, typer.Argument(help="Run directory (after optimize).")], *,
-            opts: GlobalOptions) -> None:
+def cluster(run: Annotated[Path, typer.Argument(help="Run directory (after optimize), or a recording.")],
+            out: OutOpt = None, *, opts: GlobalOptions) -> None:
     """Regions from the places graph, objects to regions, region summaries."""
     from daaam_cli.cli.summaries import print_stage_result
     from daaam_cli.cluster.stage import run_cluster
 
+    run = resolve_run(run, out, "cluster", opts)
     print_stage_result("cluster", run_cluster(Path(run), opts.load_config_for(run), force=opts.force), Path(run))
 
 
 @stages_app.command(rich_help_panel=PIPELINE)
 @command
 def export(
-    run: Annotated[Path, typer.Argument(help="Run directory (after cluster).")],
+    run: Annotated[Path, typer.Argument(help="Run directory (after cluster), or a recording.")],
+    out: OutOpt = None,
     formats: Annotated[Optional[list[str]], typer.Option(
         "--format", help="json, graphml, spark-dsg, png (repeatable; default: all).")] = None,
     *,
@@ -124,6 +180,7 @@ def export(
     from daaam_cli.cli.summaries import print_stage_result
     from daaam_cli.export.stage import run_export
 
+    run = resolve_run(run, out, "export", opts)
     split = [f.strip() for item in formats or [] for f in item.split(",") if f.strip()] or None
     outcome = run_export(Path(run), opts.load_config_for(run), split, force=opts.force)
     print_stage_result("export", outcome, Path(run))

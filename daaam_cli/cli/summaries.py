@@ -133,8 +133,9 @@ def print_stage_result(stage: str, outcome: StageOutcome, run: Path) -> None:
 class PipelineProgress:
     """Per-stage progress of `daaam run`: a spinner while a stage runs, a line when it ends."""
 
-    def __init__(self, run: Path):
+    def __init__(self, run: Path, final: bool = True):
         self.run = run
+        self.final = final  # the whole pipeline: say where the scene graph is at the end
         self._status = None
 
     def __enter__(self) -> PipelineProgress:
@@ -171,7 +172,7 @@ class PipelineProgress:
 
         if self._status is not None:
             self._status.__exit__(None, None, None)
-        if exc[0] is None:
+        if exc[0] is None and self.final:
             out.print(f"\nScene graph: {self.run / 'export'}  (query it: daaam search {self.run} \"red chair\")")
             if exc[0] is None:
                 console.print("", end="")

@@ -22,7 +22,7 @@ ifneq ($(wildcard ../shared/models/.),)
 export DAAAM_MODEL_DIR ?= $(abspath ../shared/models)
 endif
 
-.PHONY: install test demo bench lint clean
+.PHONY: install test demo bench lint clean sweep
 
 install: $(STAMP)
 
@@ -38,6 +38,11 @@ test: install
 
 demo: install
 	bash scripts/demo.sh $(DEMO_OUT)
+
+# make sweep SWEEP=configs/sweeps/sim_small.yaml [J=2] [OUT=sweeps/NAME]: a dataset × config sweep
+sweep: install
+	@test -n "$(SWEEP)" || { echo "usage: make sweep SWEEP=configs/sweeps/FILE.yaml [J=n] [OUT=DIR]"; exit 2; }
+	$(BIN)/daaam sweep $(SWEEP) --out $(or $(OUT),sweeps/$(basename $(notdir $(SWEEP)))) -j $(or $(J),1)
 
 bench: install
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -28,9 +28,12 @@ RULES: dict[str, tuple[tuple[str, ...] | None, tuple[str, ...]]] = {
     "artifacts": (None, STAGES + ("models",) + CLI + RUNNERS),
     "sources": (None, STAGES + ("models",) + CLI + RUNNERS),
     "models": (None, STAGES + CLI + RUNNERS),
-    **{stage: (None, CLI + RUNNERS + ("serve",)) for stage in STAGES},
+    **{stage: (None, CLI + RUNNERS + ("serve", "sweep")) for stage in STAGES},
     # the memory as a service: the query layer's tools over a loaded graph, below the CLI
     "serve": (None, CLI + RUNNERS + tuple(s for s in STAGES if s != "query")),
+    # sweeps call the CLI as processes (make, Ray); they never import it, a runner or a stage's algorithms
+    "sweep": (None, CLI + RUNNERS + ("serve", "ingest", "mapping", "describe", "optimize", "cluster", "export",
+                                     "query", "evaluate")),
 }
 
 

@@ -24,6 +24,7 @@ from daaam_cli.cli.query import query_app
 from daaam_cli.cli.serve import serve_app
 from daaam_cli.cli.sim import sim_app
 from daaam_cli.cli.stages import stages_app
+from daaam_cli.cli.sweep import sweep_app
 
 app = typer.Typer(
     name="daaam",
@@ -39,6 +40,7 @@ app.add_typer(sim_app)
 app.add_typer(query_app)
 app.add_typer(serve_app)
 app.add_typer(eval_app, name="eval", rich_help_panel="Evaluation")
+app.add_typer(sweep_app)
 app.add_typer(config_app, name="config", rich_help_panel="Utilities")
 app.add_typer(models_app, name="models", rich_help_panel="Utilities")
 

@@ -41,7 +41,8 @@ def resolve_run(arg: Path, out: Optional[Path], stage: str, opts: GlobalOptions)
         detect_format(arg)
     except InputError as exc:
         if arg.is_dir() and not any(arg.iterdir()):
-            raise InputError(f"'{arg}' is an empty folder, neither a run directory (with run.json) nor a recording")
+            raise InputError(f"'{arg}' is an empty folder, neither a run directory nor a recording; make it a run "
+                             f"with `daaam ingest SRC --out {arg}` first, or give the recording itself")
         raise InputError(f"'{arg}' is neither a run directory (with run.json) nor a recording: {exc}") from None
     if out is None:
         out = RUNS_DIR / (arg.stem if arg.is_file() else arg.resolve().name)

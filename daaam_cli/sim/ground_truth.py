@@ -108,6 +108,7 @@ def build_ground_truth(*, scene: Scene, person: Person | None, agent: list[dict]
             if pose is not None:  # x, y where it walks; z the centre height of the standing person's box
                 traj.append([_r(t, 6), _r(pose[0]), _r(pose[1]), _r(0.5 * (lo[2] + hi[2]))])
         first_room = scene.room_at(traj[0][1], traj[0][2]) if traj else None
+    if person is not None and traj:  # a recording cut short (sim.max_frames) may end before the walk
         objects.append({
             "id": person.id, "class": PERSON_CLASS, "color": person.color, "color_rgb": list(person.rgb),
             "description": f"a person in {article(person.color)} {person.color} shirt walking through the "

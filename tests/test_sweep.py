@@ -98,8 +98,7 @@ def test_ray_gives_the_same_table(swept, tmp_path):
     out2 = tmp_path / "out"
     shutil.copytree(out, out2, symlinks=True)  # copy2 keeps the times: what make made is up to date
     os.utime(out2 / "variants" / "oracle.yaml", (0, 0))  # undo the touch of the test before, if it ran
-    for name in ("sim-small-s1__default", "sim-small-s1__oracle"):  # Ray makes these two again
-        shutil.rmtree(out2 / "runs" / name)
+    shutil.rmtree(out2 / "runs" / "sim-small-s1__oracle")  # Ray makes this one again (one task: the suite's time)
     for f in ("results.parquet", "results.csv", "results.png"):
         (out2 / f).unlink()
     assert main(["sweep", str(spec), "--out", str(out2), "--engine", "ray"]) == 1

@@ -74,6 +74,15 @@ def test_make_runs_the_matrix_and_reports_the_broken_recording(swept):
         "sim-small-s1", "sim-small-s2", "sim-small-s3"]
 
 
+def test_report_reprints_the_table(swept, daaam):
+    spec, out, _, _ = swept
+    rc, stdout, err = daaam("sweep", out, "--report")
+    assert rc == 0, err
+    assert all(name in stdout for name in SIM_RUNS) and "broken__oracle" in stdout
+    rc, _, err = daaam("sweep", out / "nowhere", "--report")
+    assert rc == 2 and "no sweep results" in err
+
+
 def test_a_second_make_runs_nothing_and_a_touched_variant_reruns_only_its_runs(swept):
     spec, out, _, _ = swept
     for name in SIM_RUNS:

@@ -83,16 +83,16 @@ def sweep(
 
 
 def _print_table(rows: list[dict]) -> None:
-    from rich.table import Table
+    from rich.table import Column, Table
 
     from daaam_cli.cli.console import out
 
-    shown = [("recall", True), ("precision", True), ("position_error_median_m", False), ("retrieval_top5", True),
-             ("objects", False), ("frames_per_s", False)]
-    table = Table("run", "status", *[k for k, _ in shown])
+    shown = [("recall", True, "recall"), ("precision", True, "prec."), ("position_error_median_m", False, "pos m"),
+             ("retrieval_top5", True, "top-5"), ("objects", False, "objs"), ("frames_per_s", False, "fps")]
+    table = Table(Column("run", no_wrap=True), "status", *[h for _, _, h in shown])
     for r in rows:
         cells = []
-        for key, pct in shown:
+        for key, pct, _ in shown:
             v = r.get(key)
             cells.append("-" if v is None else (f"{100 * v:.1f}%" if pct else (f"{v:.3g}" if isinstance(v, float)
                                                                                 else str(v))))

@@ -19,7 +19,7 @@ from daaam_cli.core.classes import (
 )
 from daaam_cli.models.attribute_describer import FragmentAttributes, format_description
 from daaam_cli.models.detector import COCO_CLASSES, Detections
-from daaam_cli.optimize.reconcile import FragmentRecord, reconcile
+from daaam_cli.optimize.reconcile import FragmentRecord, ReconcileParams, reconcile
 
 CUP, TABLE, CHAIR, PERSON = (COCO_CLASSES.index(n) for n in ("cup", "dining table", "chair", "person"))
 
@@ -381,3 +381,22 @@ def test_only_describers_that_name_classes_get_a_class_free_twin():
 
     assert names_classes(AttributeDescriber()) and names_classes(BatchingDescriber(AttributeDescriber()))
     assert not names_classes(_Vlm()) and not names_classes(BatchingDescriber(_Vlm()))
+
+
+def test_co_visible_tracks_of_one_confident_class_join_when_their_boxes_overlap():
+    """Two tracks of one chair seen in the same frames (its back and its seat) are one chair; two
+    chairs side by side, or a weakly named pair, stay two."""
+    cp = ClassVoteParams()
+    f = np.array([1.0, 0.0, 0.0])
+    other = np.array([0.0, 1.0, 0.0])  # descriptions that do not agree (cosine 0): only the class joins them
+    back = _record(0, [0, 0, 0.7], [0.5, 0.1, 0.6], [0, 1, 2], f, {"chair": 3.0})
+    seat = _record(1, [0, 0.1, 0.45], [0.5, 0.45, 0.1], [1, 2, 3], other, {"chair": 2.0})
+    seat.bbox_min_xyz, seat.bbox_max_xyz = np.array([-0.25, -0.05, 0.4]), np.array([0.25, 0.3, 0.5])
+    back.bbox_min_xyz, back.bbox_max_xyz = np.array([-0.25, -0.1, 0.3]), np.array([0.25, 0.35, 1.0])
+    merged = reconcile([back, seat], class_params=cp)
+    assert len(merged) == 1 and merged[0].class_name == "chair"
+    assert len(reconcile([back, seat], ReconcileParams(same_class_min_inside=0), class_params=cp)) == 2
+    beside = _record(1, [0.6, 0, 0.6], [0.5, 0.45, 0.8], [1, 2, 3], other, {"chair": 2.0})
+    assert len(reconcile([back, beside], class_params=cp)) == 2  # side by side: their boxes barely overlap
+    seat.class_weights = {"chair": 0.3}  # one weak look: not confident enough to join across co-visibility
+    assert len(reconcile([back, seat], class_params=cp)) == 2

@@ -554,6 +554,9 @@ optimize:
     leg_min_aspect: 1.5
     # Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres.
     leg_floor_contact_m: 0.06
+    # Groups whose votes name the same class confidently (conflict_min_support) join, even when seen
+    # in the same frames, when this share of the smaller one's box lies inside the other's (0: off).
+    same_class_min_inside: 0.5
     # Fragments whose votes name the same class merge with a feature cosine this much below
     # min_cosine.
     same_class_cosine_relief: 0.15

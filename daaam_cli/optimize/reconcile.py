@@ -40,7 +40,9 @@ with the class and without it (``match_feature``), and take the better cosine: a
 "a cyan chair" must still meet the look of the same object that no detection named ("a cyan
 object about 0.75 m tall"), and two looks both named "a brown chair" agree even where their
 attribute texts differ. The class itself enters through the votes. The object's own feature
-(what search compares) is the one with the class.
+(what search compares) is the one with the class. Last, groups whose votes name the same class
+confidently join even when seen in the same frames, if half the smaller one's box lies inside
+the other's (``same_class_min_inside``): two tracks of one chair, its back and its seat.
 """
 
 from __future__ import annotations
@@ -115,6 +117,9 @@ class ReconcileParams:
         "Support merge: a leg is at least this many times taller than wide."))
     leg_floor_contact_m: float = field(default=0.06, metadata=doc(
         "Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres."))
+    same_class_min_inside: float = field(default=0.5, metadata=doc(
+        "Groups whose votes name the same class confidently (conflict_min_support) join, even when seen in "
+        "the same frames, when this share of the smaller one's box lies inside the other's (0: off)."))
     same_class_cosine_relief: float = field(default=0.15, metadata=doc(
         "Fragments whose votes name the same class merge with a feature cosine this much below min_cosine."))
     leg_attach_m: float = field(default=0.05, metadata=doc(
@@ -351,6 +356,38 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
     return parents
 
 
+def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int, list[int]],
+                              weights: dict[int, dict[str, float]], find: Any, join: Any, p: ReconcileParams,
+                              cp: ClassVoteParams) -> None:
+    """Join groups, co-visible or not, whose summed votes name the same class confidently and whose
+    boxes overlap by ``same_class_min_inside`` of the smaller one: two tracks of one chair (its back
+    and its seat) seen in the same frames. Two chairs side by side overlap far less."""
+    changed = True
+    while changed:
+        changed = False
+        roots = sorted(members)
+        named = {}
+        for r in roots:
+            found = class_name_of(weights[r], cp)
+            if found is not None and weights[r].get(found[0], 0.0) >= cp.conflict_min_support and not any(
+                    fragments[k].dynamic for k in members[r]):
+                named[r] = found[0]
+        boxes = {r: (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
+                     np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0)) for r in named}
+        for i, a in enumerate(sorted(named)):
+            for b in sorted(named)[i + 1:]:
+                if named[a] != named[b] or find(a) != a or find(b) != b:
+                    continue
+                (amin, amax), (bmin, bmax) = boxes[a], boxes[b]
+                inter = np.clip(np.minimum(amax, bmax) - np.maximum(amin, bmin), 0, None).prod()
+                smaller = min(np.clip(amax - amin, 1e-9, None).prod(), np.clip(bmax - bmin, 1e-9, None).prod())
+                if inter / smaller >= p.same_class_min_inside:
+                    join(b, a)
+                    changed = True
+            if changed:
+                break
+
+
 def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None,
               up_world: np.ndarray | None = None, floor_height_m: float | None = None,
               class_params: ClassVoteParams | None = None,
@@ -418,6 +455,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         if np.intersect1d(frames[ri], frames[rj]).size or conflict(ri, rj):  # group-level cannot-link
             continue
         join(rj, ri)
+
+    if p.same_class_min_inside > 0 and class_params is not None:
+        _join_same_class_overlaps(fragments, members, weights, find, join, p, class_params)
 
     objects = []
     for root in sorted(members, key=lambda r: min(fragments[k].first_seen_s for k in members[r])):

@@ -43,7 +43,7 @@ def sweep(
         raise InputError(f"--engine '{engine}' is unknown; expected one of {', '.join(ENGINES)}")
     if out is None:
         raise InputError("--out DIR is required: the folder for the sweep's runs and results")
-    from daaam_cli.sweep.plan import all_steps, write_inputs, write_makefile
+    from daaam_cli.sweep.plan import all_steps, write_makefile
     from daaam_cli.sweep.spec import load_sweep
 
     plan = load_sweep(spec)  # every check before anything runs
@@ -59,7 +59,6 @@ def sweep(
                   f"→ {out} ({makefile.name}: make -C {out} -k -j N)")
     if dry_run:
         return
-    failures: list[tuple[str, str | None, str | None]] = []
     if engine == "make":
         from daaam_cli.sweep.engines import run_make
 
@@ -67,7 +66,6 @@ def sweep(
     else:
         from daaam_cli.sweep.engines import run_ray
 
-        write_inputs(plan, out.resolve())
         run_ray(out.resolve(), sims, runs, plan.resources, address, console)
     from daaam_cli.sweep.results import collect, write_results
 

@@ -362,30 +362,34 @@ def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int
     """Join groups, co-visible or not, whose summed votes name the same class confidently and whose
     boxes overlap by ``same_class_min_inside`` of the smaller one: two tracks of one chair (its back
     and its seat) seen in the same frames. Two chairs side by side overlap far less."""
-    changed = True
-    while changed:
-        changed = False
-        roots = sorted(members)
-        named = {}
-        for r in roots:
-            found = class_name_of(weights[r], cp)
-            if found is not None and weights[r].get(found[0], 0.0) >= cp.conflict_min_support and not any(
-                    fragments[k].dynamic for k in members[r]):
-                named[r] = found[0]
-        boxes = {r: (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
-                     np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0)) for r in named}
-        for i, a in enumerate(sorted(named)):
-            for b in sorted(named)[i + 1:]:
-                if named[a] != named[b] or find(a) != a or find(b) != b:
-                    continue
-                (amin, amax), (bmin, bmax) = boxes[a], boxes[b]
-                inter = np.clip(np.minimum(amax, bmax) - np.maximum(amin, bmin), 0, None).prod()
-                smaller = min(np.clip(amax - amin, 1e-9, None).prod(), np.clip(bmax - bmin, 1e-9, None).prod())
-                if inter / smaller >= p.same_class_min_inside:
-                    join(b, a)
-                    changed = True
-            if changed:
-                break
+    named: dict[int, str] = {}
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for r in sorted(members):
+        found = class_name_of(weights[r], cp)
+        if found is not None and weights[r].get(found[0], 0.0) >= cp.conflict_min_support and not any(
+                fragments[k].dynamic for k in members[r]):
+            named[r] = found[0]
+            boxes[r] = (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
+                        np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0))
+    by_class: dict[str, list[int]] = {}
+    for r, name in named.items():
+        by_class.setdefault(name, []).append(r)
+    for roots in by_class.values():  # only groups of one class are compared; a join grows the kept box
+        changed = True
+        while changed:
+            changed = False
+            live = [r for r in roots if find(r) == r]
+            for i, a in enumerate(live):
+                for b in live[i + 1:]:
+                    if find(a) != a or find(b) != b:
+                        continue
+                    (amin, amax), (bmin, bmax) = boxes[a], boxes[b]
+                    inter = np.clip(np.minimum(amax, bmax) - np.maximum(amin, bmin), 0, None).prod()
+                    smaller = min(np.clip(amax - amin, 1e-9, None).prod(), np.clip(bmax - bmin, 1e-9, None).prod())
+                    if inter / smaller >= p.same_class_min_inside:
+                        join(b, a)
+                        boxes[a] = (np.minimum(amin, bmin), np.maximum(amax, bmax))
+                        changed = True
 
 
 def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = None,

@@ -71,6 +71,7 @@ class LiveMemory:
         self.reload_error: str | None = None
         self._snapshot = self._load()  # a failure here is the caller's error: nothing to serve
         self._schemas = {t["function"]["name"]: t["function"]["parameters"] for t in self.tool_schemas()}
+        self._validators: dict[str, Any] = {}  # tool name → its compiled JSON Schema validator
 
     # -- loading ---------------------------------------------------------------------------
     def _embed(self, texts: list[str]) -> Any:
@@ -152,6 +153,10 @@ class LiveMemory:
         return self._snapshot
 
     # -- serving ---------------------------------------------------------------------------
+    @property
+    def tool_names(self) -> list[str]:
+        return list(self._schemas)
+
     def tool_schemas(self) -> list[dict[str, Any]]:
         """The tools as OpenAI ``function`` schemas, with ``at_s`` (and ``num_poses``)."""
         from daaam_cli.query.agent import tool_schemas
@@ -181,7 +186,10 @@ class LiveMemory:
         schema = self._schemas.get(name)
         if schema is None:
             return  # the toolbox names the tools
-        err = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(schema).iter_errors(args))
+        validator = self._validators.get(name)
+        if validator is None:
+            validator = self._validators[name] = jsonschema.Draft202012Validator(schema)
+        err = jsonschema.exceptions.best_match(validator.iter_errors(args))
         if err is not None:
             where = ".".join(map(str, err.absolute_path))
             raise InputError(f"bad arguments for '{name}'" + (f" at '{where}'" if where else "") + f": {err.message}")

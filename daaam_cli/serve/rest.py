@@ -90,9 +90,8 @@ class _Handler(BaseHTTPRequestHandler):
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             self._send(400, {"error": f"the request body is not JSON: {exc}"})
             return
-        if name not in {t["name"] for t in tool_list(memory)}:
-            self._send(404, {"error": f"unknown tool '{name}'; the tools are: "
-                                      + ", ".join(t["name"] for t in tool_list(memory))})
+        if name not in memory.tool_names:
+            self._send(404, {"error": f"unknown tool '{name}'; the tools are: " + ", ".join(memory.tool_names)})
             return
         try:
             self._send(200, {"result": memory.call(name, args)})

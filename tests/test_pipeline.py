@@ -241,6 +241,118 @@ def test_unknown_export_format_is_refused(run_dir: Path, daaam):
     assert "obj" in line and "json" in line and "spark-dsg" in line
 
 
+@pytest.fixture(scope="module")
+def viewer_run(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the run with its Rerun and Foxglove files (every 50th frame as an image)."""
+    import shutil
+
+    pytest.importorskip("rerun", reason="rerun-sdk is a test dependency (the rerun extra)")
+    pytest.importorskip("foxglove", reason="foxglove-sdk is a test dependency (the foxglove extra)")
+    copy = tmp_path_factory.mktemp("viewers") / "run"
+    shutil.copytree(run_dir, copy)
+    rc, err = _cli("export", copy, "--format", "rrd,mcap", "--rrd-images", "50")
+    assert rc == 0, err
+    return copy
+
+
+def _recording_span_s(run: Path, graph: dict) -> tuple[float, float]:
+    from daaam_cli.artifacts.frames import read_poses
+
+    stamps, _ = read_poses(run / layout.FRAMES)
+    return (stamps.min() - graph["time_origin_ns"]) / 1e9, (stamps.max() - graph["time_origin_ns"]) / 1e9
+
+
+def _box_center(o: dict) -> np.ndarray:
+    return (np.asarray(o["bbox_min_xyz"]) + np.asarray(o["bbox_max_xyz"])) / 2
+
+
+def test_rrd_reads_back_with_rerun(viewer_run: Path):
+    from rerun.chunk import RrdReader
+
+    graph = json.loads((viewer_run / layout.SCENE_GRAPH).read_text())
+    rows: dict[str, dict[str, list]] = {}
+    times: list[float] = []
+    for chunk in RrdReader(viewer_run / layout.EXPORT_DIR / "scene_graph.rrd").stream():
+        batch = chunk.to_record_batch()
+        cols = rows.setdefault(chunk.entity_path, {})
+        for name in batch.schema.names:
+            cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+        if "time" in batch.schema.names:
+            times += [t.total_seconds() for t in batch.column("time").to_pandas()]
+    for path in ("/world/mesh", "/world/places", "/world/regions", "/world/trajectory", "/world/camera",
+                 "/world/camera/image", "/world/camera/image/objects"):
+        assert path in rows, f"{path} missing from the .rrd ({sorted(rows)[:20]})"
+    assert len(rows["/world/camera"]["Transform3D:translation"]) == NUM_FRAMES
+    assert len(rows["/world/camera/image"]["EncodedImage:blob"]) == NUM_FRAMES // 50
+    objects = {p for p in rows if re.fullmatch(r"/world/objects/\d+", p)}
+    assert objects == {f"/world/objects/{o['id']}" for o in graph["objects"]}
+    for o in graph["objects"]:
+        cols = rows[f"/world/objects/{o['id']}"]
+        centers = [c[0] for c in cols.get("Boxes3D:centers", []) if c]
+        assert centers, o["id"]
+        if not o["dynamic"]:  # boxes stay put, once per observation interval
+            assert len(centers) == len(o["observation_timeline"])
+            assert np.abs(np.asarray(centers) - _box_center(o)).max() < 1e-3
+        size = np.asarray(cols["Boxes3D:half_sizes"][0][0]) * 2
+        assert np.abs(size - (np.asarray(o["bbox_max_xyz"]) - np.asarray(o["bbox_min_xyz"]))).max() < 1e-3
+        label = cols["Boxes3D:labels"][0][0]
+        assert label == o["class_name"] if o["class_name"] else label.split()[-1] in o["description"]
+        assert len(label.split()) <= 5 and label.split()[-1] not in ("and", "a", "the")
+        assert cols["description"][0] == [o["description"]]
+    start, end = _recording_span_s(viewer_run, graph)
+    assert abs(min(times) - start) < 1e-3 and abs(max(times) - end) < 1e-3
+
+
+def test_mcap_reads_back_with_foxglove_schemas(viewer_run: Path):
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    graph = json.loads((viewer_run / layout.SCENE_GRAPH).read_text())
+    schemas: dict[str, str] = {}
+    entities: dict[str, list] = {}
+    deleted: set[str] = set()
+    with open(viewer_run / layout.EXPORT_DIR / "scene_graph.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        stats = reader.get_summary().statistics
+        for schema, channel, _, msg in reader.iter_decoded_messages():
+            assert schema.encoding == "protobuf" and channel.message_encoding == "protobuf"
+            schemas[channel.topic] = schema.name
+            if channel.topic == "/daaam/objects":
+                for e in msg.entities:
+                    entities.setdefault(e.id, []).append(e)
+                deleted.update(d.id for d in msg.deletions)
+    assert schemas == {"/daaam/mesh": "foxglove.SceneUpdate", "/daaam/objects": "foxglove.SceneUpdate",
+                       "/daaam/places": "foxglove.SceneUpdate", "/daaam/regions": "foxglove.SceneUpdate",
+                       "/daaam/trajectory": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransform",
+                       "/camera/calibration": "foxglove.CameraCalibration",
+                       "/camera/image/compressed": "foxglove.CompressedImage"}
+    assert set(entities) == {f"object/{o['id']}" for o in graph["objects"]} == deleted
+    for o in graph["objects"]:
+        shown = entities[f"object/{o['id']}"]
+        if not o["dynamic"]:
+            assert len(shown) == len(o["observation_timeline"])
+            p = shown[0].cubes[0].pose.position
+            assert np.abs(np.array([p.x, p.y, p.z]) - _box_center(o)).max() < 1e-3
+        meta = {kv.key: kv.value for kv in shown[0].metadata}
+        assert meta["description"] == o["description"]
+    start, end = _recording_span_s(viewer_run, graph)
+    origin = graph["time_origin_ns"]
+    assert abs(stats.message_start_time - origin - start * 1e9) < 1e6
+    assert abs(stats.message_end_time - origin - end * 1e9) < 2e6  # an object's deletion lands 1 ns after its end
+
+
+def test_viewer_export_without_its_extra_says_which(run_dir: Path, daaam, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "rerun", None)  # as if rerun-sdk were not installed
+    rc, _, err = daaam("export", run_dir, "--format", "rrd")
+    assert rc == 2 and "daaam[rerun]" in _one_line_error(err)
+    monkeypatch.setitem(sys.modules, "foxglove", None)
+    rc, _, err = daaam("export", run_dir, "--format", "mcap")
+    assert rc == 2 and "daaam[foxglove]" in _one_line_error(err)
+    assert not (run_dir / layout.EXPORT_DIR / "scene_graph.rrd").exists()
+
+
 # -- reruns (these rewrite the run directory: keep them after the readers above) --------------
 
 def test_rerun_is_a_no_op_then_force_reruns(run_dir: Path, sim_dir: Path, schema: dict, daaam):

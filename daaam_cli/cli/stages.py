@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from daaam_cli.cli.options import GlobalOptions, command
+from daaam_cli.errors import ConfigError
 
 stages_app = typer.Typer()
 
@@ -173,17 +174,25 @@ def export(
     run: Annotated[Path, typer.Argument(help="Run directory (after cluster), or a recording.")],
     out: OutOpt = None,
     formats: Annotated[Optional[list[str]], typer.Option(
-        "--format", help="json, graphml, spark-dsg, png (repeatable; default: all).")] = None,
+        "--format", help="json, graphml, spark-dsg, png, rrd (Rerun), mcap (Foxglove) (repeatable; default: "
+                         "export.formats).")] = None,
+    rrd_images: Annotated[Optional[int], typer.Option(
+        "--rrd-images", help="rrd/mcap: also write every N-th colour frame (rrd: with the objects' masks).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Write the scene graph as JSON, GraphML, Spark-DSG and a top-down picture."""
+    """Write the scene graph as JSON, GraphML, Spark-DSG, a top-down picture, and Rerun / Foxglove files."""
     from daaam_cli.cli.summaries import print_stage_result
     from daaam_cli.export.stage import run_export
 
     run = resolve_run(run, out, "export", opts)
     split = [f.strip() for item in formats or [] for f in item.split(",") if f.strip()] or None
-    outcome = run_export(Path(run), opts.load_config_for(run), split, force=opts.force)
+    cfg = opts.load_config_for(run)
+    if rrd_images is not None:
+        if rrd_images < 0:
+            raise ConfigError(f"--rrd-images must be ≥ 0, found {rrd_images}")
+        cfg.export.rrd_images_every = rrd_images
+    outcome = run_export(Path(run), cfg, split, force=opts.force)
     print_stage_result("export", outcome, Path(run))
 
 
@@ -219,13 +228,38 @@ def realtime(
     on_overrun: Annotated[str, typer.Option(
         "--on-overrun", help="drop: frames the mapper cannot take are dropped (a live sensor); wait: the replay "
                              "waits.")] = "drop",
+    view: Annotated[Optional[str], typer.Option(
+        "--view", help="Show the growing graph live: foxglove (a WebSocket server on 127.0.0.1) or rerun (a "
+                       "spawned viewer, or --view-url).")] = None,
+    view_port: Annotated[int, typer.Option("--view-port", help="foxglove: the WebSocket port (0 = any free one).")
+                         ] = 8765,
+    view_url: Annotated[Optional[str], typer.Option(
+        "--view-url", help="rerun: connect to this viewer (e.g. rerun+http://127.0.0.1:9876/proxy) instead of "
+                           "spawning one.")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
     """All stages chained through in-process queues at the sensor rate."""
+    from daaam_cli.cli.console import console
     from daaam_cli.cli.summaries import print_realtime_summary
     from daaam_cli.realtime.runner import run_realtime
 
     cfg = opts.load_config_for(out)
-    summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun)
+    feed = None
+    if view is not None:
+        from daaam_cli.export.live import ViewFeed, ViewOptions, check_view, open_sink
+
+        check_view(view)
+        if view_port < 0 or view_port > 65535:
+            raise ConfigError(f"--view-port must be 0–65535, found {view_port}")
+        sink = open_sink(ViewOptions(view, port=view_port, url=view_url))
+        if view == "foxglove":
+            console.print(f"live view: ws://127.0.0.1:{sink.port} (Foxglove → Open connection → "
+                                   "Foxglove WebSocket)")
+        feed = ViewFeed(sink)
+    try:
+        summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun, view=feed)
+    finally:
+        if feed is not None:
+            feed.finish(None)
     print_realtime_summary(summary, Path(out))

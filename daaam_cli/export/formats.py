@@ -17,9 +17,10 @@ from daaam_cli.core.geometry import horizontal_basis
 from daaam_cli.core.scene_graph import SceneGraph
 from daaam_cli.models.detector import COCO_CLASSES
 
-FORMATS = ("json", "graphml", "spark-dsg", "png")
+FORMATS = ("json", "graphml", "spark-dsg", "png", "rrd", "mcap")
 FILENAMES = {"json": "scene_graph.json", "graphml": "scene_graph.graphml", "spark-dsg": "scene_graph.sparkdsg.json",
-             "png": "scene_graph.png"}
+             "png": "scene_graph.png", "rrd": "scene_graph.rrd", "mcap": "scene_graph.mcap"}
+VIEWER_FORMATS = ("rrd", "mcap")  # 3D viewers' files: written from the run's whole scene (mesh, camera, images)
 
 
 def write_json(graph: SceneGraph, path: Path, with_features: bool = True) -> None:

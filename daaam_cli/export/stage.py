@@ -27,6 +27,18 @@ def background_points(run: RunDir, max_points: int = 200_000) -> np.ndarray | No
     return pts
 
 
+def check_viewer_extras(formats: list[str]) -> None:
+    """Fail before any work when a viewer format's optional package is missing (one line: the extra)."""
+    if "rrd" in formats:
+        from daaam_cli.export.rerun_rrd import import_rerun
+
+        import_rerun()
+    if "mcap" in formats:
+        from daaam_cli.export.foxglove_mcap import import_foxglove
+
+        import_foxglove()
+
+
 def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force: bool = False) -> StageOutcome:
     run = RunDir(run_path)
     rec = run.require_stage("cluster")
@@ -34,15 +46,31 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
     unknown = [f for f in chosen if f not in fmt.FORMATS]
     if unknown:
         raise ConfigError(f"unknown export format(s) {', '.join(unknown)}; choose from {', '.join(fmt.FORMATS)}")
+    check_viewer_extras(chosen)
     outputs = [f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}" for f in chosen]
-    fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, rec.get("fingerprint"))
+    viewer = [cfg.export.rrd_images_every, cfg.export.viewer_max_triangles] if set(chosen) & set(fmt.VIEWER_FORMATS) \
+        else []
+    fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, *viewer, rec.get("fingerprint"))
 
     def body() -> dict[str, Any]:
         graph = load_scene_graph(run.path)
         written = {}
+        scene = None
+        if set(chosen) & set(fmt.VIEWER_FORMATS):
+            from daaam_cli.export.scene import build_scene
+
+            scene = build_scene(run.path, graph, cfg.export.rrd_images_every, cfg.export.viewer_max_triangles)
         for f in chosen:
             dest = run / f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}"
-            if f == "json":
+            if f == "rrd":
+                from daaam_cli.export.rerun_rrd import write_rrd
+
+                write_rrd(scene, dest, name=run.path.name)
+            elif f == "mcap":
+                from daaam_cli.export.foxglove_mcap import write_mcap
+
+                write_mcap(scene, dest)
+            elif f == "json":
                 fmt.write_json(graph, dest, with_features=cfg.export.json_features)
             elif f == "png":
                 fmt.write_png(graph, dest, background_xyz=background_points(run))

@@ -94,11 +94,17 @@ def _window_problem(step: Any, w: int, start: int, stop: int, cfg: Any, size_wh:
     return problem, rows
 
 
-def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray) -> dict[int, Any]:
+def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray,
+                   boxes: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[int, Any]:
+    """Each live track's geometry for the describer; with ``boxes``, also its world box (2–98 %)."""
     from daaam_cli.describe.context import align_to_up, fragment_geometry
 
     R = align_to_up(up)
     pts = {int(t): step.lifter.current_points(int(t)) for t in track_ids}
+    if boxes is not None:
+        for t, p in pts.items():
+            if len(p):
+                boxes[t] = (np.percentile(p, 2, axis=0), np.percentile(p, 98, axis=0))
     floor_h = step.floor_height_m
     if floor_h is None:
         lows = [float((p @ up).min()) for p in pts.values() if len(p)]
@@ -108,8 +114,12 @@ def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray) -> dict[int
 
 
 def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun: str = "drop",
-                 queue_frames: int = 8, force: bool = False) -> dict[str, Any]:
-    """Run everything with mapping and description concurrent with a sensor-rate replay."""
+                 queue_frames: int = 8, force: bool = False, view: Any = None) -> dict[str, Any]:
+    """Run everything with mapping and description concurrent with a sensor-rate replay.
+
+    ``view``: a started :class:`~daaam_cli.export.live.ViewFeed` that shows the growing graph
+    (camera per frame, tracks per window, descriptions as they come, the final graph at the end).
+    """
     from daaam_cli.artifacts import frames as frames_artifact
     from daaam_cli.artifacts import layout
     from daaam_cli.artifacts import map_tables as mt
@@ -181,6 +191,10 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
                 report.map_ms.append((time.perf_counter() - t) * 1e3)
                 report.frames_mapped += 1
                 held[frame.index] = frame
+                if view is not None:
+                    if "origin_ns" not in state:
+                        state["origin_ns"] = view.sink.origin_ns = frame.stamp_ns
+                    view.post_camera((frame.stamp_ns - state["origin_ns"]) / 1e9, frame.T_world_cam)
             if step is not None and held:
                 emit(step, current, held, size_wh)
         except BaseException as exc:  # surfaced by the main thread
@@ -196,8 +210,14 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
         if up is None:
             up = getattr(step.segmenter, "up_world", None)
         up = np.asarray([0.0, 0.0, 1.0] if up is None else up, dtype=np.float64)
-        geometry = _live_geometry(step, problem.fragment_ids, up)
+        boxes: dict[int, tuple[np.ndarray, np.ndarray]] | None = {} if view is not None else None
+        geometry = _live_geometry(step, problem.fragment_ids, up, boxes)
         stamps = [f.stamp_ns for f in held.values()]
+        if view is not None and boxes:
+            from daaam_cli.export.live import live_object
+
+            t_s = (max(stamps) - state.get("origin_ns", min(stamps))) / 1e9
+            view.post_objects(t_s, [live_object(t, lo, hi, t_s) for t, (lo, hi) in boxes.items()])
         frames = {i: held[i] for i in problem.frame_indices.tolist() if i in held}
         windows_q.put(_Window(w, problem, frames, rows, geometry, min(stamps), max(stamps), time.perf_counter()))
 
@@ -221,7 +241,13 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
                 else:
                     dstep.get_frame, dstep.get_mask = item.frames.__getitem__, get_mask
                     dstep.set_geometry(item.geometry)
+                described = len(dstep.descriptions)
                 dstep.window(item.problem, item.start_ns, item.end_ns)
+                if view is not None:
+                    from daaam_cli.export.labels import noun_phrase
+
+                    view.relabel({d.fragment_id: (d.class_name or noun_phrase(d.text), d.text)
+                                  for d in dstep.descriptions[described:]})
                 report.windows += 1
                 report.window_latency_s.append(time.perf_counter() - item.closed_at)
             if dstep is not None:
@@ -242,11 +268,17 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
         t.start()
     try:
         ingest = run_ingest(Path(src), Path(out), cfg, force=True, on_frame=on_frame)
+    except BaseException:
+        if view is not None:
+            view.finish(None)
+        raise
     finally:
         frames_q.put(_DONE)
         for t in threads:
             t.join()
     if errors:
+        if view is not None:
+            view.finish(None)
         raise errors[0]
     step = state.get("step")
     if step is None:
@@ -301,9 +333,21 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
     from daaam_cli.batch import stage_runner
 
     outcomes = {"ingest": ingest, "map": map_summary}
-    for name in ("optimize", "cluster", "export"):
-        outcomes[name] = stage_runner(name)(Path(out), cfg, force=True)
+    try:
+        for name in ("optimize", "cluster", "export"):
+            outcomes[name] = stage_runner(name)(Path(out), cfg, force=True)
+    finally:
+        if view is not None:
+            from daaam_cli.artifacts.scene_graph_io import load_scene_graph
+            from daaam_cli.export.scene import build_scene
+
+            done = "export" in outcomes
+            view.finish(build_scene(run.path, load_scene_graph(run.path), 0, cfg.export.viewer_max_triangles)
+                        if done else None)
     summary = {"realtime": report.to_dict(), "stages": {k: v.result for k, v in outcomes.items()}}
+    if view is not None:
+        summary["view"] = {"updates_posted": view.posted, "updates_published": view.published,
+                           "errors": [str(e) for e in view.errors[:5]]}
     from daaam_cli.artifacts.atomic import write_json_atomic
 
     write_json_atomic(run / "realtime.json", summary)

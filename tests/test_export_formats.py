@@ -54,3 +54,65 @@ def test_png(tmp_path):
     path = tmp_path / "g.png"
     formats.write_png(_graph(), path, background_xyz=np.random.default_rng(0).uniform(-1, 4, (500, 3)))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# -- labels and the picture's label placement ---------------------------------------------------
+
+@pytest.mark.parametrize("description, label", [
+    ("a light blue and gray object about 1.3 m tall and 2.6 m wide, standing on the floor",
+     "light blue and gray object"),
+    ("a gray chair 0.45 m above the floor, 0.38 m tall", "gray chair"),
+    ("a white and beige object about 0.21 m tall and 0.41 m wide, 0.27 m above the floor", "white and beige object"),
+    ("a brown object about 8 cm tall on another object", "brown object"),
+    ("The white ceramic coffee mug with a handle, next to the kettle.", "white ceramic coffee mug"),
+    ("an extremely large pale gray and white office swivel chair", "and white office swivel chair"[4:]),
+    ("a mug", "mug"),
+])
+def test_noun_phrase_is_the_opening_phrase_never_cut_inside(description, label):
+    from daaam_cli.export.labels import noun_phrase
+
+    assert noun_phrase(description) == label
+
+
+def test_short_label_prefers_the_class():
+    from daaam_cli.export.labels import short_label
+
+    mug, chair, _ = _graph().objects
+    mug.class_name = "cup"
+    assert short_label(mug) == "cup" and short_label(chair) == "blue chair"
+
+
+def _crowded_counter() -> SceneGraph:
+    """60 objects along a 3 m counter, 5 cm apart, with 7-Scenes-like descriptions."""
+    import numpy as np
+
+    from daaam_cli.core.scene_graph import ObjectNode
+
+    colours = ["gray", "white and beige", "brown and gray thin", "light blue and gray", "red tall"]
+    objects = []
+    for k in range(60):
+        xyz = np.array([0.05 * k, 0.02 * (k % 3), 0.9])
+        desc = f"a {colours[k % 5]} object about 0.2 m tall and 0.1 m wide, on another object, 0.9 m above the floor"
+        objects.append(ObjectNode(k, desc, xyz, xyz - 0.05, xyz + 0.05, 0.0, 1.0, [(0.0, 1.0)],
+                                  num_observations=100 - k, class_name="cup" if k % 7 == 0 else None))
+    return SceneGraph(objects)
+
+
+def test_png_labels_never_overlap_and_are_whole_phrases(tmp_path):
+    from itertools import combinations
+
+    from daaam_cli.export.png import write_png
+
+    graph = _crowded_counter()
+    drawn = write_png(graph, tmp_path / "g.png", max_labels=40)
+    labels = drawn["labels"]
+    assert 8 <= len(labels) < 40 and drawn["skipped"] == 40 - len(labels)  # a crowd: some left out
+    for a, b in combinations(labels, 2):
+        assert not (a.box_px[0] < b.box_px[2] and b.box_px[0] < a.box_px[2] and a.box_px[1] < b.box_px[3]
+                    and b.box_px[1] < a.box_px[3]), (a.text, b.text)
+    assert any(label.leader for label in labels)  # pushed away from its marker: a leader line
+    phrases = {"cup", "gray object", "white and beige object", "brown and gray thin object",
+               "light blue and gray object", "red tall object"}
+    assert {label.text for label in labels} <= phrases
+    # the most observed objects come first
+    assert labels[0].text == "cup"

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import threading
+import time
+from pathlib import Path
+
+import pytest
 
 from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.run_dir import RunDir
@@ -38,3 +43,106 @@ def test_realtime_replay_builds_the_scene_graph(tmp_path, daaam):
 def test_realtime_rejects_bad_options(tmp_path, daaam):
     rc, _, err = daaam("realtime", tmp_path / "nope.mcap", "--out", tmp_path / "r", "--speed", "0")
     assert rc == 2 and "--speed" in err
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class _FoxgloveClient(threading.Thread):
+    """A Foxglove WebSocket client: subscribes to every advertised channel, notes each message's topic
+    and whether the run was still going (no realtime.json yet) when it came."""
+
+    def __init__(self, port: int, run: Path):
+        super().__init__(daemon=True)
+        self.port, self.run_dir = port, run
+        self.schemas: dict[str, str] = {}
+        self.received: list[tuple[str, bool]] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        import struct
+
+        from websockets.exceptions import ConnectionClosed
+        from websockets.sync.client import connect
+
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not self.stop.is_set():
+            try:
+                ws = connect(f"ws://127.0.0.1:{self.port}", subprotocols=["foxglove.sdk.v1"], max_size=None)
+                break
+            except OSError:
+                time.sleep(0.05)
+        else:
+            return
+        channels: dict[int, str] = {}
+        with ws:
+            while not self.stop.is_set():
+                try:
+                    msg = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                except ConnectionClosed:
+                    return
+                if isinstance(msg, str):
+                    m = json.loads(msg)
+                    if m.get("op") == "advertise":
+                        subs = []
+                        for c in m["channels"]:
+                            channels[c["id"]] = c["topic"]
+                            self.schemas[c["topic"]] = c.get("schemaName")
+                            subs.append({"id": c["id"], "channelId": c["id"]})
+                        ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                elif msg[0] == 1:  # message data: opcode, subscription id (u32), log time (u64), payload
+                    (sub,) = struct.unpack_from("<I", msg, 1)
+                    self.received.append((channels[sub], not (self.run_dir / "realtime.json").exists()))
+
+
+def test_realtime_serves_the_growing_graph_on_a_foxglove_websocket(tmp_path, daaam):
+    pytest.importorskip("foxglove", reason="foxglove-sdk is a test dependency (the foxglove extra)")
+    pytest.importorskip("websockets", reason="websockets is a test dependency")
+    sim = tmp_path / "sim"
+    rc, _, err = daaam("sim", "--out", sim, "--seed", "2", "--preset", "small", "--duration", "8",
+                       "--width", "160", "--height", "120")
+    assert rc == 0, err
+    run, port = tmp_path / "run", _free_port()
+    client = _FoxgloveClient(port, run)
+    client.start()
+    rc, _, err = daaam("realtime", sim / "recording.mcap", "--out", run, "--speed", "2", "--on-overrun", "wait",
+                       "--set", "describe.window_frames=20", "--set", "map.detector.every_n_frames=0",
+                       "--view", "foxglove", "--view-port", port)
+    client.stop.set()
+    client.join(10)
+    assert rc == 0, err
+    assert f"ws://127.0.0.1:{port}" in err
+    assert client.schemas["/daaam/objects"] == "foxglove.SceneUpdate"
+    assert client.schemas["/tf"] == "foxglove.FrameTransform"
+    live = [topic for topic, running in client.received if running]
+    assert live.count("/daaam/objects") >= 2, client.received[-10:]  # tracks as windows close, before the end
+    assert live.count("/tf") >= 10  # the camera at (up to) the sensor rate
+    view = json.loads((run / "realtime.json").read_text())["view"]
+    assert view["updates_published"] > 0 and not view["errors"]
+
+
+def test_realtime_view_errors_come_before_the_run(tmp_path, daaam, monkeypatch):
+    import socket
+    import sys
+
+    src, run = tmp_path / "nope.mcap", tmp_path / "r"
+    src.write_bytes(b"")
+    rc, _, err = daaam("realtime", src, "--out", run, "--view", "vr")
+    assert rc == 2 and "unknown view 'vr'" in err and "foxglove" in err and len(err.strip().splitlines()) == 1
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        rc, _, err = daaam("realtime", src, "--out", run, "--view", "foxglove", "--view-port", port)
+    assert rc == 2 and f"127.0.0.1:{port}" in err and "in use" in err and len(err.strip().splitlines()) == 1
+    monkeypatch.setitem(sys.modules, "foxglove", None)  # as if foxglove-sdk were not installed
+    rc, _, err = daaam("realtime", src, "--out", run, "--view", "foxglove")
+    assert rc == 2 and "daaam[foxglove]" in err and len(err.strip().splitlines()) == 1
+    assert not run.exists()  # nothing ran

@@ -1,4 +1,5 @@
-"""Scene-graph exporters: JSON, GraphML, Spark-DSG and a top-down picture.
+"""Scene-graph exporters: JSON, GraphML, Spark-DSG and a top-down picture (:mod:`.png`); the 3D viewers'
+files are in :mod:`.rerun_rrd` and :mod:`.foxglove_mcap`.
 
 Each writer takes a :class:`SceneGraph` and a destination path and writes atomically.
 """
@@ -13,8 +14,8 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.artifacts.atomic import atomic_path, write_json_atomic
-from daaam_cli.core.geometry import horizontal_basis
 from daaam_cli.core.scene_graph import SceneGraph
+from daaam_cli.export.png import write_png
 from daaam_cli.models.detector import COCO_CLASSES
 
 FORMATS = ("json", "graphml", "spark-dsg", "png", "rrd", "mcap")
@@ -173,66 +174,5 @@ def write_spark_dsg(graph: SceneGraph, path: Path) -> None:
         tmp.with_suffix(".json").replace(tmp)
 
 
-# -- picture ----------------------------------------------------------------------------------
-
-def write_png(graph: SceneGraph, path: Path, background_xyz: np.ndarray | None = None, dpi: int = 130,
-              max_labels: int = 40) -> None:
-    """Top-down picture: background footprint, places graph, regions, objects, trajectory.
-
-    Only the ``max_labels`` most observed objects are labelled (the rest are small grey marks).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    basis = horizontal_basis(graph.up_world)
-
-    def flat(xyz: Any) -> np.ndarray:
-        return np.asarray(xyz, dtype=np.float64).reshape(-1, 3) @ basis.T
-
-    fig, ax = plt.subplots(figsize=(10, 10))
-    if background_xyz is not None and len(background_xyz):
-        bg = flat(background_xyz)
-        ax.scatter(bg[:, 0], bg[:, 1], s=0.3, color="0.75", alpha=0.5, zorder=0, rasterized=True,
-                   label="background surface")
-    cmap = plt.get_cmap("tab20")
-    region_color = {r.id: cmap(k % 20) for k, r in enumerate(graph.regions)}
-    place_xy = {p.id: flat(p.position_xyz)[0] for p in graph.places}
-    for a, b in graph.place_edges:
-        if a in place_xy and b in place_xy:
-            ax.plot(*np.stack([place_xy[a], place_xy[b]]).T, color="0.6", lw=0.8, zorder=1)
-    for p in graph.places:
-        ax.scatter(*place_xy[p.id], s=18, color=region_color.get(p.region_id, "0.4"), zorder=2)
-    for r in graph.regions:
-        pts = np.array([place_xy[pid] for pid in r.place_ids if pid in place_xy])
-        if len(pts):
-            c = pts.mean(axis=0)
-            ax.text(c[0], c[1], r.name or f"region {r.id}", fontsize=11, weight="bold", ha="center",
-                    color=region_color[r.id], bbox={"facecolor": "white", "alpha": 0.7, "lw": 0}, zorder=5)
-    if graph.agent:
-        traj = flat([a.position_xyz for a in graph.agent])
-        ax.plot(traj[:, 0], traj[:, 1], color="tab:red", lw=1.2, alpha=0.8, label="trajectory", zorder=3)
-        ax.scatter(*traj[0], marker="o", color="tab:red", s=40, zorder=4)
-    # Label the most observed objects only, so the picture stays readable on big graphs.
-    labelled = {o.id for o in sorted(graph.objects, key=lambda o: -o.num_observations)[:max_labels]}
-    for o in graph.objects:
-        xy = flat(o.position_xyz)[0]
-        ax.scatter(*xy, marker="s" if not o.dynamic else "^", s=22 if o.id in labelled else 8,
-                   color="black" if o.id in labelled else "0.45", zorder=4)
-        if o.id in labelled:
-            label = o.class_name or " ".join(o.description.split()[:3])
-            ax.annotate(f"{o.id}: {label}", xy, fontsize=6, xytext=(3, 3), textcoords="offset points", zorder=4)
-    ax.set_aspect("equal")
-    ax.set_xlabel("m")
-    ax.set_ylabel("m")
-    ax.set_title(f"daaam scene graph: {len(graph.objects)} objects, {len(graph.places)} places, "
-                 f"{len(graph.regions)} regions (top view; square = object, triangle = dynamic)")
-    ax.legend(loc="lower right")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-
-
 WRITERS: dict[str, Callable[..., None]] = {"json": write_json, "graphml": write_graphml,
-                                           "spark-dsg": write_spark_dsg, "png": write_png}
+                                           "spark-dsg": write_spark_dsg, "png": write_png}  # rrd, mcap: see the stage

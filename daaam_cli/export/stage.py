@@ -55,6 +55,7 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
     def body() -> dict[str, Any]:
         graph = load_scene_graph(run.path)
         written = {}
+        extra: dict[str, Any] = {}
         scene = None
         if set(chosen) & set(fmt.VIEWER_FORMATS):
             from daaam_cli.export.scene import build_scene
@@ -73,11 +74,12 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
             elif f == "json":
                 fmt.write_json(graph, dest, with_features=cfg.export.json_features)
             elif f == "png":
-                fmt.write_png(graph, dest, background_xyz=background_points(run))
+                drawn = fmt.write_png(graph, dest, background_xyz=background_points(run))
+                extra["png_labels"] = f"{len(drawn['labels'])} placed, {drawn['skipped']} left out (no free spot)"
             else:
                 fmt.WRITERS[f](graph, dest)
             written[f] = str(dest)
         return {"files": written, "objects": len(graph.objects), "places": len(graph.places),
-                "regions": len(graph.regions)}
+                "regions": len(graph.regions), **extra}
 
     return run.run_stage("export", fingerprint, outputs, body, force=force)

@@ -1,4 +1,4 @@
-"""Live view cost: `daaam realtime --view foxglove` (with a subscribed WebSocket client) against the
+"""Live view cost: `daaam realtime --view foxglove` (with a viewer subscribed from another process) against the
 same replay without a view, in the same invocation. Targets: drop rate and map ms/frame within 10 %.
 
 Simulates one recording (small preset), then alternates runs without and with the view (``--repeats``
@@ -16,9 +16,9 @@ import os
 import socket
 import statistics
 import struct
+import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -41,12 +41,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def client(port: int, stop: threading.Event, counts: dict[str, int]) -> None:
-    """Subscribe to every channel of the view and count the messages per topic."""
+def client(port: int, counts_path: Path) -> None:
+    """A viewer in its own process: subscribe to every channel and count the messages per topic
+    until the server goes away, then write the counts."""
     from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
 
-    while not stop.is_set():
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline:
         try:
             ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None)
             break
@@ -55,14 +57,13 @@ def client(port: int, stop: threading.Event, counts: dict[str, int]) -> None:
     else:
         return
     topics: dict[int, str] = {}
+    counts: dict[str, int] = {}
     with ws:
-        while not stop.is_set():
+        while True:
             try:
-                msg = ws.recv(timeout=0.2)
-            except TimeoutError:
-                continue
+                msg = ws.recv()
             except ConnectionClosed:
-                return
+                break
             if isinstance(msg, str):
                 m = json.loads(msg)
                 if m.get("op") == "advertise":
@@ -72,22 +73,22 @@ def client(port: int, stop: threading.Event, counts: dict[str, int]) -> None:
             elif msg[0] == 1:
                 (sub,) = struct.unpack_from("<I", msg, 1)
                 counts[topics[sub]] = counts.get(topics[sub], 0) + 1
+    counts_path.write_text(json.dumps(counts))
 
 
 def replay(rec: Path, out: Path, view: bool) -> dict:
     args: list[object] = ["realtime", rec, "--out", out]
     counts: dict[str, int] = {}
-    stop = threading.Event()
-    thread = None
+    viewer = None
+    counts_path = out.with_suffix(".counts.json")
     if view:
         port = free_port()
         args += ["--view", "foxglove", "--view-port", port]
-        thread = threading.Thread(target=client, args=(port, stop, counts), daemon=True)
-        thread.start()
+        viewer = subprocess.Popen([sys.executable, __file__, "--client", str(port), str(counts_path)])
     run(*args)
-    stop.set()
-    if thread is not None:
-        thread.join(5)
+    if viewer is not None:
+        viewer.wait(30)
+        counts = json.loads(counts_path.read_text()) if counts_path.is_file() else {}
     summary = json.loads((out / "realtime.json").read_text())
     report = summary["realtime"]
     return {"drop_pct": 100 * report["frames_dropped"] / max(1, report["frames_in"]),
@@ -102,7 +103,11 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--client", nargs=2, metavar=("PORT", "COUNTS_JSON"), help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.client:
+        client(int(args.client[0]), Path(args.client[1]))
+        return
     rows: dict[bool, list[dict]] = {False: [], True: []}
     with tempfile.TemporaryDirectory(prefix="daaam_view_") as tmp:
         work = Path(tmp)

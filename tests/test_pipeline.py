@@ -250,7 +250,7 @@ def viewer_run(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     pytest.importorskip("foxglove", reason="foxglove-sdk is a test dependency (the foxglove extra)")
     copy = tmp_path_factory.mktemp("viewers") / "run"
     shutil.copytree(run_dir, copy)
-    rc, err = _cli("export", copy, "--format", "rrd,mcap", "--rrd-images", "50")
+    rc, err = _cli("export", copy, "--format", "rrd,mcap,render", "--rrd-images", "50")
     assert rc == 0, err
     return copy
 
@@ -339,6 +339,16 @@ def test_mcap_reads_back_with_foxglove_schemas(viewer_run: Path):
     origin = graph["time_origin_ns"]
     assert abs(stats.message_start_time - origin - start * 1e9) < 1e6
     assert abs(stats.message_end_time - origin - end * 1e9) < 2e6  # an object's deletion lands 1 ns after its end
+
+
+def test_render_is_a_3d_picture_of_the_scene(viewer_run: Path):
+    import cv2
+
+    img = cv2.imread(str(viewer_run / layout.EXPORT_DIR / "scene_graph_3d.png"))
+    assert img is not None and img.shape == (800, 1280, 3)
+    backdrop = np.abs(img.astype(int) - img[:1, :1].astype(int)).sum(axis=2) < 12
+    assert backdrop.mean() < 0.8  # the mesh and the boxes cover a good part of the picture
+    assert len(np.unique(img.reshape(-1, 3) // 32, axis=0)) > 20  # shaded and coloured, not flat
 
 
 def test_viewer_export_without_its_extra_says_which(run_dir: Path, daaam, monkeypatch):

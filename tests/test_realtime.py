@@ -146,3 +146,98 @@ def test_realtime_view_errors_come_before_the_run(tmp_path, daaam, monkeypatch):
     rc, _, err = daaam("realtime", src, "--out", run, "--view", "foxglove")
     assert rc == 2 and "daaam[foxglove]" in err and len(err.strip().splitlines()) == 1
     assert not run.exists()  # nothing ran
+
+
+def test_rerun_view_streams_to_a_rerun_server(tmp_path):
+    """The Rerun sink behind the same feed: a headless `rerun` that saves what it receives."""
+    import shutil
+    import subprocess
+
+    import numpy as np
+
+    pytest.importorskip("rerun", reason="rerun-sdk is a test dependency (the rerun extra)")
+    from rerun.chunk import RrdReader
+
+    from daaam_cli.core.scene_graph import ObjectNode
+    from daaam_cli.core.scene_graph import SceneGraph as Graph
+    from daaam_cli.export.live import ViewFeed, ViewOptions, live_object, open_sink
+    from daaam_cli.export.scene import graph_scene
+
+    exe = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
+    port, saved = _free_port(), tmp_path / "live.rrd"
+    server = subprocess.Popen([exe, "--port", str(port), "--save", str(saved)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        import socket
+
+        ready = time.monotonic() + 30
+        while time.monotonic() < ready:  # until the server listens
+            with socket.socket() as probe:
+                if probe.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        feed = ViewFeed(open_sink(ViewOptions("rerun", url=f"rerun+http://127.0.0.1:{port}/proxy")))
+        for k in range(20):
+            T = np.eye(4)
+            T[0, 3] = 0.1 * k
+            feed.post_camera(0.1 * k, T)
+            if k % 5 == 4:
+                feed.post_objects(0.1 * k, [live_object(k, np.zeros(3) + k, np.ones(3) + k, 0.1 * k)])
+            time.sleep(0.02)
+        mug = ObjectNode(7, "a red mug on the table", np.array([1.0, 0, 0.8]), np.array([0.95, -0.05, 0.75]),
+                         np.array([1.05, 0.05, 0.85]), 0.5, 1.5, [(0.5, 1.5)])
+        feed.finish(graph_scene(Graph([mug])))
+        deadline = time.monotonic() + 20
+        entities: dict[str, int] = {}
+        while time.monotonic() < deadline and ("/world/objects/7" not in entities
+                                               or entities.get("/world/camera", 0) < 2):
+            time.sleep(0.5)
+            if saved.is_file() and saved.stat().st_size:
+                entities = {}
+                for chunk in RrdReader(saved).stream():
+                    entities[chunk.entity_path] = entities.get(chunk.entity_path, 0) + chunk.num_rows
+    finally:
+        server.kill()
+        server.wait()
+    assert entities.get("/world/camera", 0) >= 2  # latest poses only: some may be dropped, never all
+    assert "/world/objects/4" in entities and "/world/objects/7" in entities
+    assert feed.published > 0 and not feed.errors
+
+
+def test_view_feed_drops_view_updates_never_blocks_the_poster():
+    import numpy as np
+
+    from daaam_cli.export.live import ViewFeed, live_object
+
+    class SlowSink:
+        origin_ns = 0
+
+        def __init__(self):
+            self.cameras, self.drawn, self.final = [], [], None
+
+        def camera(self, t_s, T):
+            time.sleep(0.05)  # a viewer far slower than the sensor
+            self.cameras.append(t_s)
+
+        def objects(self, t_s, objects, removed):
+            self.drawn.append(sorted(o.id for o in objects))
+
+        def scene(self, view):
+            self.final = view
+
+        def close(self):
+            pass
+
+    sink = SlowSink()
+    feed = ViewFeed(sink, max_rate_hz=1000)
+    t0 = time.perf_counter()
+    for k in range(200):
+        feed.post_camera(k / 10, np.eye(4))
+        if k in (50, 150):
+            feed.post_objects(k / 10, [live_object(k, np.zeros(3), np.ones(3), k / 10)])
+    posting_s = time.perf_counter() - t0
+    feed.finish("final")
+    assert posting_s < 0.5  # 200 posts against a 50 ms-per-update sink: nothing waited for it
+    assert 1 <= len(sink.cameras) < 50 and sink.cameras[-1] == 19.9  # the latest pose is always the one drawn
+    assert sorted(i for ids in sink.drawn for i in ids) == [50, 150]  # objects are kept, not dropped
+    assert sink.final == "final" and not feed.errors

@@ -174,7 +174,8 @@ def export(
     run: Annotated[Path, typer.Argument(help="Run directory (after cluster), or a recording.")],
     out: OutOpt = None,
     formats: Annotated[Optional[list[str]], typer.Option(
-        "--format", help="json, graphml, spark-dsg, png, rrd (Rerun), mcap (Foxglove) (repeatable; default: "
+        "--format", help="json, graphml, spark-dsg, png, render (3D picture), rrd (Rerun), mcap (Foxglove) "
+                         "(repeatable; default: "
                          "export.formats).")] = None,
     rrd_images: Annotated[Optional[int], typer.Option(
         "--rrd-images", help="rrd/mcap: also write every N-th colour frame (rrd: with the objects' masks).")] = None,

@@ -597,15 +597,16 @@ cluster:
   use_llm: true
 # Export formats (`daaam export`).
 export:
-  # Any of json, graphml, spark-dsg, png, rrd (Rerun; the rerun extra), mcap (Foxglove; the foxglove
-  # extra).
+  # Any of json, graphml, spark-dsg, png (top view), render (a 3D picture), rrd (Rerun; the rerun
+  # extra), mcap (Foxglove; the foxglove extra).
   formats: [json, graphml, spark-dsg, png]
   # Include the feature vectors in scene_graph.json (the query tools read
   # RUN/cluster/scene_graph.json).
   json_features: false
   # rrd and mcap: also write every N-th colour frame (with the objects' masks in rrd); 0 = no images.
   rrd_images_every: 0
-  # rrd and mcap: the background mesh is decimated to at most this many triangles (0 = as mapped).
+  # render, rrd and mcap: the background mesh is decimated to at most this many triangles (0 = as
+  # mapped).
   viewer_max_triangles: 200000
 # The tool-calling query agent and its LLM endpoint.
 query:

@@ -12,10 +12,11 @@ class ExportConfig:
     """Which files `daaam export` writes into RUN/export/."""
 
     formats: list[str] = field(default_factory=lambda: ["json", "graphml", "spark-dsg", "png"], metadata=doc(
-        "Any of json, graphml, spark-dsg, png, rrd (Rerun; the rerun extra), mcap (Foxglove; the foxglove extra)."))
+        "Any of json, graphml, spark-dsg, png (top view), render (a 3D picture), rrd (Rerun; the rerun extra), "
+        "mcap (Foxglove; the foxglove extra)."))
     json_features: bool = field(default=False, metadata=doc(
         "Include the feature vectors in scene_graph.json (the query tools read RUN/cluster/scene_graph.json)."))
     rrd_images_every: int = field(default=0, metadata=doc(
         "rrd and mcap: also write every N-th colour frame (with the objects' masks in rrd); 0 = no images."))
     viewer_max_triangles: int = field(default=200_000, metadata=doc(
-        "rrd and mcap: the background mesh is decimated to at most this many triangles (0 = as mapped)."))
+        "render, rrd and mcap: the background mesh is decimated to at most this many triangles (0 = as mapped)."))

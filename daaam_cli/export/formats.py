@@ -18,10 +18,12 @@ from daaam_cli.core.scene_graph import SceneGraph
 from daaam_cli.export.png import write_png
 from daaam_cli.models.detector import COCO_CLASSES
 
-FORMATS = ("json", "graphml", "spark-dsg", "png", "rrd", "mcap")
+FORMATS = ("json", "graphml", "spark-dsg", "png", "render", "rrd", "mcap")
 FILENAMES = {"json": "scene_graph.json", "graphml": "scene_graph.graphml", "spark-dsg": "scene_graph.sparkdsg.json",
-             "png": "scene_graph.png", "rrd": "scene_graph.rrd", "mcap": "scene_graph.mcap"}
-VIEWER_FORMATS = ("rrd", "mcap")  # 3D viewers' files: written from the run's whole scene (mesh, camera, images)
+             "png": "scene_graph.png", "render": "scene_graph_3d.png", "rrd": "scene_graph.rrd",
+             "mcap": "scene_graph.mcap"}
+# drawn from the run's whole scene (mesh, camera, images), not the graph alone
+VIEWER_FORMATS = ("render", "rrd", "mcap")
 
 
 def write_json(graph: SceneGraph, path: Path, with_features: bool = True) -> None:

@@ -232,6 +232,8 @@ class ViewFeed:
         while True:
             self._wake.wait()
             self._wake.clear()
+            with self._lock:
+                stopping = self._stop  # set by finish() before its last wake: this pass drains everything
             t = time.perf_counter()
             camera, objects, removed, t_s = self._take()
             try:
@@ -242,7 +244,7 @@ class ViewFeed:
                 self.published += int(camera is not None) + int(bool(objects or removed))
             except BaseException as exc:  # a viewer that went away must not stop the run
                 self.errors.append(exc)
-            if self._stop:
+            if stopping:
                 return
             time.sleep(max(0.0, self.period_s - (time.perf_counter() - t)))
 

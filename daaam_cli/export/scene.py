@@ -38,6 +38,7 @@ class ObjectView:
     intervals_s: list[tuple[float, float]]  # when it was observed
     color_rgb: np.ndarray  # (3,) uint8
     dynamic: bool = False
+    num_observations: int = 0
     path_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # dynamic objects: trajectory times
     path_xyz: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # box centre along the trajectory
 
@@ -106,7 +107,7 @@ def object_views(graph: SceneGraph) -> list[ObjectView]:
         path_xyz = np.asarray([row[1:4] for row in o.trajectory], np.float64).reshape(-1, 3) + offset
         views.append(ObjectView(o.id, short_label(o), o.description, o.class_name, center, (hi - lo) / 2,
                                 intervals, PALETTE[o.id % len(PALETTE)], bool(o.dynamic and len(path_t)),
-                                path_t, path_xyz))
+                                int(o.num_observations), path_t, path_xyz))
     return views
 
 

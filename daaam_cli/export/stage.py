@@ -63,7 +63,11 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
             scene = build_scene(run.path, graph, cfg.export.rrd_images_every, cfg.export.viewer_max_triangles)
         for f in chosen:
             dest = run / f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}"
-            if f == "rrd":
+            if f == "render":
+                from daaam_cli.export.render import write_render
+
+                write_render(scene, dest)
+            elif f == "rrd":
                 from daaam_cli.export.rerun_rrd import write_rrd
 
                 write_rrd(scene, dest, name=run.path.name)

@@ -96,21 +96,28 @@ def _window_problem(step: Any, w: int, start: int, stop: int, cfg: Any, size_wh:
 
 def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray,
                    boxes: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[int, Any]:
-    """Each live track's geometry for the describer; with ``boxes``, also its world box (2–98 %)."""
+    """Each live track's geometry for the describer; with ``boxes``, also its world box (the
+    geometry's gravity-aligned box turned back into the world: no second pass over the points)."""
     from daaam_cli.describe.context import align_to_up, fragment_geometry
 
     R = align_to_up(up)
     pts = {int(t): step.lifter.current_points(int(t)) for t in track_ids}
-    if boxes is not None:
-        for t, p in pts.items():
-            if len(p):
-                boxes[t] = (np.percentile(p, 2, axis=0), np.percentile(p, 98, axis=0))
     floor_h = step.floor_height_m
     if floor_h is None:
         lows = [float((p @ up).min()) for p in pts.values() if len(p)]
         floor_h = min(lows) if lows else 0.0
-    return {t: fragment_geometry(p, p.mean(axis=0) if len(p) else np.zeros(3), R, float(floor_h))
-            for t, p in pts.items()}
+    geometry = {t: fragment_geometry(p, p.mean(axis=0) if len(p) else np.zeros(3), R, float(floor_h))
+                for t, p in pts.items()}
+    if boxes is not None:
+        for t, g in geometry.items():
+            if not len(pts[t]):
+                continue
+            lo_a = np.array([*g.footprint_min, g.bottom_m + floor_h])
+            hi_a = np.array([*g.footprint_max, g.top_m + floor_h])
+            corners = np.array([[x, y, z] for x in (lo_a[0], hi_a[0]) for y in (lo_a[1], hi_a[1])
+                                for z in (lo_a[2], hi_a[2])]) @ R  # aligned → world (R is a rotation)
+            boxes[t] = (corners.min(axis=0), corners.max(axis=0))
+    return geometry
 
 
 def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun: str = "drop",

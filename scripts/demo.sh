@@ -11,6 +11,9 @@ echo
 echo "== daaam run: ingest → map → describe → optimize → cluster → export → $OUT/run"
 $BIN/daaam run "$OUT/sim/recording.mcap" --out "$OUT/run"
 echo
+echo "== daaam export: a 3D picture, and files for the Rerun and Foxglove viewers"
+$BIN/daaam export "$OUT/run" --format render,rrd,mcap
+echo
 echo "== daaam search: \"a red chair\""
 $BIN/daaam search "$OUT/run" "a red chair" --top-k 5
 echo
@@ -20,6 +23,7 @@ echo
 echo "Outputs:"
 echo "  recording:      $OUT/sim/recording.mcap (ground truth $OUT/sim/ground_truth.json, questions $OUT/sim/questions.json)"
 echo "  scene graph:    $OUT/run/export/scene_graph.json (+ .graphml, .sparkdsg.json)"
-echo "  picture:        $OUT/run/export/scene_graph.png"
+echo "  pictures:       $OUT/run/export/scene_graph.png (top view), scene_graph_3d.png (3D)"
+echo "  3D viewers:     rerun $OUT/run/export/scene_graph.rrd; $OUT/run/export/scene_graph.mcap opens in Foxglove"
 echo "  memory metrics: $OUT/run/eval/memory.json"
 echo "  run ledger:     $OUT/run/run.json"

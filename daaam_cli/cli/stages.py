@@ -235,7 +235,7 @@ def realtime(
     view_port: Annotated[int, typer.Option("--view-port", help="foxglove: the WebSocket port (0 = any free one).")
                          ] = 8765,
     view_url: Annotated[Optional[str], typer.Option(
-        "--view-url", help="rerun: connect to this viewer (e.g. rerun+http://127.0.0.1:9876/proxy) instead of "
+        "--view-url", help="rerun: connect to this viewer (e.g. rerun+http://127.0.0.1:9876/proxy, as `rerun` prints) instead of "
                            "spawning one.")] = None,
     *,
     opts: GlobalOptions,

@@ -165,8 +165,9 @@ def test_rerun_view_streams_to_a_rerun_server(tmp_path):
 
     exe = shutil.which("rerun") or str(Path(__import__("sys").executable).parent / "rerun")
     port, saved = _free_port(), tmp_path / "live.rrd"
+    # its own process group: `rerun` is a launcher whose viewer binary is a child, and both must go
     server = subprocess.Popen([exe, "--port", str(port), "--save", str(saved)], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+                              stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         import socket
 
@@ -197,7 +198,10 @@ def test_rerun_view_streams_to_a_rerun_server(tmp_path):
                 for chunk in RrdReader(saved).stream():
                     entities[chunk.entity_path] = entities.get(chunk.entity_path, 0) + chunk.num_rows
     finally:
-        server.kill()
+        import os
+        import signal
+
+        os.killpg(server.pid, signal.SIGKILL)
         server.wait()
     assert entities.get("/world/camera", 0) >= 2  # latest poses only: some may be dropped, never all
     assert "/world/objects/4" in entities and "/world/objects/7" in entities

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import shutil
 import time
 from collections.abc import Callable, Iterable
@@ -24,6 +25,8 @@ from daaam_cli import __version__
 from daaam_cli.artifacts import layout
 from daaam_cli.artifacts.atomic import write_json_atomic, write_text_atomic
 from daaam_cli.errors import ArtifactError
+
+_log = logging.getLogger("daaam")
 
 RUN_FORMAT = "daaam-run"
 RUN_SCHEMA_VERSION = "1.0"
@@ -62,6 +65,7 @@ class StageOutcome:
     skipped: bool
     seconds: float
     result: dict[str, Any]
+    peak_rss_mb: float | None = None  # the process's peak resident memory while the stage ran
 
 
 class RunDir:
@@ -157,6 +161,16 @@ class RunDir:
         ):
             return StageOutcome(stage, True, 0.0, record.get("result", {}))
 
+        from daaam_cli.artifacts import lock
+
+        lock.acquire(self.path, note=lambda text: _log.warning("%s: %s", self.path, text))
+        try:
+            return self._run_locked(stage, fingerprint, outputs, body, created, inputs)
+        finally:
+            lock.release(self.path)
+
+    def _run_locked(self, stage: str, fingerprint: str, outputs: list[str], body: Callable[[], dict[str, Any]],
+                    created: bool, inputs: dict[str, Any] | None) -> StageOutcome:
         self.path.mkdir(parents=True, exist_ok=True)
         data = self.load()
         if inputs:
@@ -169,6 +183,7 @@ class RunDir:
                 data["stages"][later]["status"] = "stale"
         self.save(data)
         start = time.perf_counter()
+        _reset_peak_rss()
         try:
             result = body()
             missing = [rel for rel in outputs if not (self.path / rel).exists()]
@@ -193,5 +208,34 @@ class RunDir:
             "outputs": outputs,
             "result": result,
         }
+        peak = _peak_rss_mb()
+        if peak is not None:
+            data["stages"][stage]["peak_rss_mb"] = peak
         self.save(data)
-        return StageOutcome(stage, False, seconds, result)
+        return StageOutcome(stage, False, seconds, result, peak)
+
+
+def _reset_peak_rss() -> None:
+    """Start a new peak-RSS window (Linux: writing 5 to clear_refs resets VmHWM; elsewhere a no-op)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def _peak_rss_mb() -> float | None:
+    """The process's peak resident memory since the last reset, in MB (None where unknown)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return round(int(line.split()[1]) / 1024, 1)
+    except OSError:
+        pass
+    try:
+        import resource
+
+        return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)  # whole process (no reset)
+    except (ImportError, OSError):
+        return None

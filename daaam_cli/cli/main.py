@@ -77,8 +77,11 @@ def main(argv: list[str] | None = None) -> int:
     options.COMMAND_LINE[:] = args
     debug = "--debug" in args or os.environ.get("DAAAM_DEBUG") == "1"
     cmd = typer.main.get_command(app)
+    from daaam_cli.artifacts.lock import command_scope
+
     try:
-        result = cmd.main(args=args, prog_name="daaam", standalone_mode=False)
+        with command_scope(" ".join(["daaam", *args])):  # a run folder's lock, once taken, lasts the command
+            result = cmd.main(args=args, prog_name="daaam", standalone_mode=False)
         return int(result or 0) if isinstance(result, int) else 0
     except DaaamError as exc:
         from daaam_cli.cli.options import log_failure

@@ -28,7 +28,8 @@ def _close_table(table: Any, outcome: StageOutcome) -> None:
     from daaam_cli.cli.console import out as console
 
     if not outcome.skipped:
-        table.add_row("time", f"{outcome.seconds:.1f} s")
+        peak = f", peak memory {outcome.peak_rss_mb:.0f} MB" if outcome.peak_rss_mb else ""
+        table.add_row("time", f"{outcome.seconds:.1f} s{peak}")
     console.print(table)
 
 
@@ -165,7 +166,8 @@ class PipelineProgress:
             "export": lambda: ", ".join(str(v) for v in (r.get("files") or {}).values()),
         }.get(stage, lambda: "")()
         state = "up to date" if outcome.skipped else f"{outcome.seconds:.1f} s"
-        console.print(f"[green]✓[/] [bold]{stage:<9}[/] {state:>10}  {detail}", highlight=False)
+        peak = f"  [dim]{outcome.peak_rss_mb:.0f} MB peak[/]" if outcome.peak_rss_mb and not outcome.skipped else ""
+        console.print(f"[green]✓[/] [bold]{stage:<9}[/] {state:>10}  {detail}{peak}", highlight=False)
 
     def __exit__(self, *exc: object) -> None:
         from daaam_cli.cli.console import console, out

@@ -116,3 +116,39 @@ def test_png_labels_never_overlap_and_are_whole_phrases(tmp_path):
     assert {label.text for label in labels} <= phrases
     # the most observed objects come first
     assert labels[0].text == "cup"
+
+
+def test_dynamic_objects_move_along_their_trajectory_in_rrd_and_mcap(tmp_path):
+    """The person of the test graph walks from y=2 to y=4 between 12 s and 14 s."""
+    import numpy as np
+
+    pytest.importorskip("rerun", reason="rerun-sdk is a test dependency")
+    pytest.importorskip("foxglove", reason="foxglove-sdk is a test dependency")
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+    from rerun.chunk import RrdReader
+
+    from daaam_cli.export.foxglove_mcap import write_mcap
+    from daaam_cli.export.rerun_rrd import write_rrd
+    from daaam_cli.export.scene import graph_scene
+
+    view = graph_scene(_graph())
+    write_rrd(view, tmp_path / "g.rrd")
+    centers, times = [], []
+    for chunk in RrdReader(tmp_path / "g.rrd").stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/world/objects/3" and "Boxes3D:centers" in batch.schema.names:
+            centers += [c[0] for c in batch.column("Boxes3D:centers").to_pylist()]
+            times += [t.total_seconds() for t in batch.column("time").to_pandas()]
+    order = np.argsort(times)
+    # the box keeps its offset from the object's position: box centre (0.5, 0.5, 0.5) − position (0, 3, 0.9)
+    assert np.allclose(np.asarray(centers)[order], [[0.5, -0.5, 0.5], [0.5, 1.5, 0.5]], atol=1e-6)
+    assert np.allclose(np.asarray(times)[order], [12.0, 14.0])
+    write_mcap(view, tmp_path / "g.mcap")
+    seen = []
+    with open(tmp_path / "g.mcap", "rb") as f:
+        for _, channel, message, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if channel.topic == "/daaam/objects":
+                seen += [(message.log_time, e.cubes[0].pose.position.y) for e in msg.entities if e.id == "object/3"]
+    assert [(t - 123) / 1e9 for t, _ in seen] == pytest.approx([12.0, 14.0]) and [y for _, y in seen] == \
+        pytest.approx([-0.5, 1.5])

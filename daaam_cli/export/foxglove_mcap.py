@@ -185,7 +185,7 @@ def object_messages(o: ObjectView, origin_ns: int, up_world: np.ndarray) -> Iter
         if o.dynamic:
             k = int(np.searchsorted(o.path_t_s, start, side="right")) - 1
             samples = [(start, o.path_xyz[max(k, 0)])]
-            samples += [(float(t), xyz) for t, xyz in zip(o.path_t_s, o.path_xyz, strict=True) if start < t < end]
+            samples += [(float(t), xyz) for t, xyz in zip(o.path_t_s, o.path_xyz, strict=True) if start < t <= end]
         for t, xyz in samples:
             yield ns(t), m.SceneUpdate(entities=[object_entity(o, xyz, ns(t), up_world)])
         yield ns(end), m.SceneUpdate(deletions=[delete_entity(f"object/{o.id}", ns(end) + 1)])

@@ -105,10 +105,10 @@ def log_object(rec: Any, o: ObjectView) -> None:
         rec.log(path, _box(rr, o, o.center_xyz if not o.dynamic else _at(o, start)))
         if o.dynamic:
             for t, xyz in zip(o.path_t_s, o.path_xyz, strict=True):
-                if start < t < end:
+                if start < t <= end:
                     rec.set_time(TIMELINE, duration=float(t))
                     rec.log(path, _box(rr, o, xyz))
-        rec.set_time(TIMELINE, duration=end)
+        rec.set_time(TIMELINE, duration=end + 1e-6)  # just after its last sighting (which stays visible)
         rec.log(path, rr.Clear(recursive=False))
     if o.dynamic and len(o.path_xyz) > 1:
         rec.log(f"{path}/path", rr.LineStrips3D([o.path_xyz], colors=[o.color_rgb], radii=0.01), static=True)

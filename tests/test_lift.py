@@ -266,3 +266,35 @@ def test_seen_through_votes_on_a_wall_and_the_space_in_front_of_it():
     assert seen_through_votes([hidden], in_front, seen) == (0, 0)  # occluded: no vote
     # views before (or within after_s of) the last observation do not vote
     assert seen_through_votes([wall], in_front, np.full(2, 1_500_000_000)) == (0, 0)
+
+
+def test_retired_tracks_wait_on_disk_and_come_back_exactly(room, tmp_path):
+    """Closing a track (its tracker retired it) merges its voxel chunks and, with a spill folder,
+    moves them to disk; the fragments are the same as when everything stays in memory."""
+
+    def lift(spill):
+        acc = FragmentAccumulator(spill_dir=spill)
+        for k, (f, inst) in enumerate(zip(room.frames, room.instance_ids, strict=True)):
+            for box in room.boxes:
+                m = inst == box.instance_id
+                if m.sum() >= 30:
+                    acc.add(f.index, f.stamp_ns, box.instance_id, m, f)
+            if k == 30:  # retire every track half-way; the later views reopen them from disk
+                for tid in acc.track_ids:
+                    acc.close(tid)
+        spilled = acc.spilled
+        waiting = len(list(spill.iterdir())) if spill is not None else 0
+        frags = acc.finalize()
+        left = len(list(spill.iterdir())) if spill is not None else 0
+        acc.cleanup()
+        return frags, spilled, (waiting, left)
+
+    in_memory, _, _ = lift(None)
+    on_disk, spilled, files = lift(tmp_path / "spill")
+    assert spilled == len(room.boxes) and files == (len(room.boxes), 0)  # every store came back, its file went
+    assert not (tmp_path / "spill").exists()
+    assert len(on_disk) == len(in_memory)
+    for a, b in zip(in_memory, on_disk, strict=True):
+        assert a.track_id == b.track_id and a.num_obs == b.num_obs
+        np.testing.assert_array_equal(a.points_xyz, b.points_xyz)
+        np.testing.assert_array_equal(a.centroid_xyz, b.centroid_xyz)

@@ -35,6 +35,7 @@ MAP_CLASS_VOTES = "map/class_votes.parquet"
 MAP_BOX_GROUPS = "map/box_groups.parquet"
 MAP_SUMMARY = "map/summary.json"
 MAP_DEBUG_DIR = "map/debug"
+MAP_SPILL_DIR = "map/.spill"  # retired tracks' geometry while the map stage runs (removed when it ends)
 
 # describe
 DESCRIBE_SELECTIONS = "describe/selections.parquet"

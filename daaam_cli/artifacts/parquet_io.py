@@ -181,12 +181,17 @@ def read_table(path: Path, expected_format: str, supported_major: int, columns: 
 def iter_batches(
     path: Path, expected_format: str, supported_major: int, columns: list[str] | None = None, batch_size: int = 64
 ) -> Iterator[Any]:
-    """Stream record batches of a table (memory bounded by ``batch_size`` rows)."""
+    """Stream record batches of a table (memory bounded by ``batch_size`` rows).
+
+    ``pre_buffer=False``: with pyarrow's default read-ahead the memory pool kept every row group
+    it had read (about 150 kB more per 320×240 frame, for as long as the iterator lived); without
+    it the pool stays at one row group.
+    """
     import pyarrow.parquet as pq
 
     check_header(path, expected_format, supported_major)
     try:
-        pf = pq.ParquetFile(path)
+        pf = pq.ParquetFile(path, pre_buffer=False)
         yield from pf.iter_batches(batch_size=batch_size, columns=columns)
     except ArtifactError:
         raise

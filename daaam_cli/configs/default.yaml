@@ -146,6 +146,10 @@ map:
     # Cap on the points kept per fragment (evenly subsampled at finalize; while mapping the store
     # keeps at most 4x this many voxels, dropping the least recently seen).
     max_points_per_fragment: 20000
+    # Keep the geometry of tracks the tracker retired on disk (RUN/map/.spill) until the end of the
+    # map stage, so memory does not grow with every track of a long recording; false keeps it in
+    # memory.
+    spill_retired_tracks: true
     # Masks with more valid-depth pixels are evenly subsampled to this many before lifting.
     max_pixels_per_observation: 4000
     # An observation with fewer valid-depth mask pixels gets no 3D centroid (NaN).

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -34,6 +35,9 @@ class LiftConfig:
     max_points_per_fragment: int = field(default=20000, metadata=doc(
         "Cap on the points kept per fragment (evenly subsampled at finalize; while mapping the "
         "store keeps at most 4x this many voxels, dropping the least recently seen)."))
+    spill_retired_tracks: bool = field(default=True, metadata=doc(
+        "Keep the geometry of tracks the tracker retired on disk (RUN/map/.spill) until the end of the map "
+        "stage, so memory does not grow with every track of a long recording; false keeps it in memory."))
     max_pixels_per_observation: int = field(default=4000, metadata=doc(
         "Masks with more valid-depth pixels are evenly subsampled to this many before lifting."))
     min_valid_pixels: int = field(default=20, metadata=doc(
@@ -163,6 +167,7 @@ class _TrackState:
     store: _VoxelChunk | None = None
     pending: list[_VoxelChunk] = field(default_factory=list)
     pending_size: int = 0
+    spilled: Path | None = None  # the store of a retired track, on disk until the end
 
 
 def _pack_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
@@ -219,14 +224,26 @@ class FragmentAccumulator:
     """
 
     def __init__(self, config: LiftConfig | None = None,
-                 seen_through: Callable[[np.ndarray, np.ndarray], tuple[int, int]] | None = None) -> None:
+                 seen_through: Callable[[np.ndarray, np.ndarray], tuple[int, int]] | None = None,
+                 spill_dir: Path | None = None) -> None:
         """``seen_through(points_xyz, last_seen_ns) -> (through, consistent)`` answers the motion
         check (``config.motion_check``; :func:`daaam_cli.mapping.views.seen_through_votes` over
-        the frames mapped so far); without it, the centroid test alone decides."""
+        the frames mapped so far); without it, the centroid test alone decides.
+
+        ``spill_dir``: where retired tracks' voxel stores wait for the end of the run (read back
+        exactly, so the fragments are the same), which keeps the memory of a long recording from
+        growing with every track it ever saw; None keeps them in memory."""
         self.config = config or LiftConfig()
         self.seen_through = seen_through
         self._tracks: dict[int, _TrackState] = {}
         self._next_fragment_id = 0
+        self.spill_dir = None if spill_dir is None else Path(spill_dir)
+        if self.spill_dir is not None:
+            import shutil
+
+            shutil.rmtree(self.spill_dir, ignore_errors=True)  # a killed run's leftovers
+            self.spill_dir.mkdir(parents=True)
+        self.spilled = 0
 
     @property
     def track_ids(self) -> list[int]:
@@ -352,7 +369,7 @@ class FragmentAccumulator:
         if dst is None:
             self._tracks[dst_track] = src
             return
-        self._compact(src)
+        self._compact(src)  # (also brings a spilled store back)
         self._compact(dst)
         n_dst = len(dst.frame_index)
         order = np.argsort(np.asarray(dst.frame_index + src.frame_index), kind="stable")
@@ -371,7 +388,40 @@ class FragmentAccumulator:
         dst.store = _merge_chunks(chunks) if chunks else None
         self._compact(dst)
 
+    def close(self, track_id: int) -> None:
+        """A track that gets no more observations (its tracker retired it): merge its voxel chunks
+        now, so a finished track holds one compact store until the end, not one chunk per view."""
+        state = self._tracks.get(track_id)
+        if state is None:
+            return
+        if state.pending:
+            self._compact(state)
+        if self.spill_dir is not None and state.store is not None and state.spilled is None:
+            path = self.spill_dir / f"track_{int(track_id)}.npz"
+            st = state.store
+            np.savez(path, keys=st.keys, sums_xyz=st.sums_xyz, sums_rgb=st.sums_rgb, counts=st.counts,
+                     last_obs=st.last_obs)
+            state.store, state.spilled = None, path
+            self.spilled += 1
+
+    def _restore(self, state: _TrackState) -> None:
+        """Bring a spilled store back (a retired track that is merged, queried or finalized)."""
+        if state.spilled is None:
+            return
+        with np.load(state.spilled) as z:
+            state.store = _VoxelChunk(z["keys"], z["sums_xyz"], z["sums_rgb"], z["counts"], z["last_obs"])
+        state.spilled.unlink(missing_ok=True)
+        state.spilled = None
+
+    def cleanup(self) -> None:
+        """Remove the spill folder (after finalize, or when a run stops)."""
+        if self.spill_dir is not None:
+            import shutil
+
+            shutil.rmtree(self.spill_dir, ignore_errors=True)
+
     def _compact(self, state: _TrackState) -> None:
+        self._restore(state)
         chunks = ([state.store] if state.store is not None else []) + state.pending
         if not chunks:
             return

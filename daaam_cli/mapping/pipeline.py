@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -96,6 +97,7 @@ class MapStep:
     cfg: MapConfig
     up_world: np.ndarray | None = None
     platform: str | None = None  # the source's hint ("handheld" | "robot" | "unknown")
+    spill_dir: Path | None = None  # where retired tracks' geometry waits for finish() (None: in memory)
     timings_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
     def __post_init__(self) -> None:
@@ -120,7 +122,7 @@ class MapStep:
             self.tracker: Tracker | GroundTruthTracker = GroundTruthTracker()
         else:
             self.tracker = Tracker(self.cfg.tracker)
-        self.lifter = FragmentAccumulator(self.cfg.lift, seen_through=self._seen_through)
+        self.lifter = FragmentAccumulator(self.cfg.lift, seen_through=self._seen_through, spill_dir=self.spill_dir if self.cfg.lift.spill_retired_tracks else None)
         self.background = BackgroundVolume(self.cfg.background)
         self.free_space = FreeSpaceGrid(self.cfg.free_space) if self.cfg.places.free_space else None
         self.rows: list[ObservationRow] = []
@@ -220,6 +222,7 @@ class MapStep:
         for info in getattr(self.tracker, "removed", []):
             into = getattr(info, "merged_into", None)
             if into is None:
+                self.lifter.close(info.track_id)  # retired: its geometry is final
                 continue
             self.lifter.merge_tracks(info.track_id, into)
             self.merged[info.track_id] = into
@@ -243,7 +246,10 @@ class MapStep:
     def finish(self) -> MapResult:
         """Fragments from the tracks, places from the background volume."""
         t = time.perf_counter()
-        fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
+        try:
+            fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
+        finally:
+            self.lifter.cleanup()
         t = self._tick("finalize", t)
         surface = self.background.extract_points()
         static_pts = [f.points_xyz for f in fragments if not f.is_dynamic and len(f.points_xyz)]

@@ -174,7 +174,13 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
     fingerprint = map_fingerprint(cfg, ingest.get("fingerprint"), n_debug)
 
     def body() -> dict[str, Any]:
-        step = MapStep(cfg.map, info.up_world, info.platform)
+        step = MapStep(cfg.map, info.up_world, info.platform, spill_dir=run / layout.MAP_SPILL_DIR)
+        try:
+            return _map_frames(step)
+        finally:
+            step.lifter.cleanup()
+
+    def _map_frames(step: MapStep) -> dict[str, Any]:
         stride = max(1, cfg.map.frame_stride)
         debug_every = max(1, info.num_frames // max(1, n_debug)) if n_debug else 0
         debug_dir = run / layout.MAP_DEBUG_DIR

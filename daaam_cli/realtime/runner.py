@@ -186,7 +186,7 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
                 if step is None:
                     up = state.get("up_world")
                     step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64),
-                                   state.get("platform"))
+                                   state.get("platform"), spill_dir=Path(out) / layout.MAP_SPILL_DIR)
                     state["step"] = step
                     size_wh = (frame.intrinsics.width, frame.intrinsics.height)
                 w = frame.index // W

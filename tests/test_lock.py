@@ -103,6 +103,8 @@ def _wait_for_lock(run: Path, proc: subprocess.Popen, timeout_s: float = 120) ->
 
 
 def test_two_runs_on_one_folder_and_a_killed_one(small_recording, tmp_path):
+    """The whole pipeline under the lock (a complete run after a takeover) is test_pipeline's
+    business; here only who may write, and when."""
     run = tmp_path / "run"
     env = {**os.environ, "DAAAM_MODEL_DIR": str(tmp_path / "no-models")}  # no detector: a lighter run
     first = subprocess.Popen([*DAAAM, "run", str(small_recording), "--out", str(run)], env=env,
@@ -124,9 +126,10 @@ def test_two_runs_on_one_folder_and_a_killed_one(small_recording, tmp_path):
     finally:
         if first.poll() is None:
             first.kill()
-    again = subprocess.run([*DAAAM, "run", str(small_recording), "--out", str(run)], env=env,
+    # the next writer (here the first stage again, the cheapest) takes the dead run's lock over
+    again = subprocess.run([*DAAAM, "ingest", str(small_recording), "--out", str(run), "--force"], env=env,
                            capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     assert f"took over a stale lock of pid {first.pid}" in (run / "run.log").read_text()
     assert not (run / lock.LOCK_NAME).exists()
-    assert json.loads((run / "run.json").read_text())["stages"]["export"]["status"] == "complete"
+    assert json.loads((run / "run.json").read_text())["stages"]["ingest"]["status"] == "complete"

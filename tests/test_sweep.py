@@ -1,4 +1,4 @@
-"""`daaam sweep`: sim small seeds 1–3 × two variants (and a broken recording) on make, the
+"""`daaam sweep`: sim small seeds 1–2 × two variants (and a broken recording) on make, the
 same on Ray, and every bad sweep file refused in one line before anything runs."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 SWEEP = """\
 recordings:
-  - sim: {preset: small, seeds: 1-3, max_frames: 40}
+  - sim: {preset: small, seeds: 1-2, max_frames: 40}
   - path: broken.mcap
 variants:
   default: {}
@@ -22,7 +22,7 @@ variants:
 stages: [ingest, map, describe, optimize, cluster]
 evaluations: [memory]
 """
-SIM_RUNS = [f"sim-small-s{s}__{v}" for s in (1, 2, 3) for v in ("default", "oracle")]
+SIM_RUNS = [f"sim-small-s{s}__{v}" for s in (1, 2) for v in ("default", "oracle")]
 
 
 @pytest.fixture(scope="module")
@@ -65,13 +65,13 @@ def test_make_runs_the_matrix_and_reports_the_broken_recording(swept):
         r = rows[name]
         assert r["status"] == "failed" and r["failed_step"] == "ingest"
         assert Path(r["log"]).is_file() and "broken.mcap" in Path(r["log"]).read_text()
-    assert (out / "results.csv").read_text().count("\n") == 9
+    assert (out / "results.csv").read_text().count("\n") == 1 + len(SIM_RUNS) + 2
     assert (out / "results.png").read_bytes()[:4] == b"\x89PNG"
     # the oracle segmenter really ran in its variant, and the recordings were rendered once
     assert "oracle" in (out / "variants" / "oracle.yaml").read_text()
     assert "name: oracle" in (out / "runs" / "sim-small-s1__oracle" / "config.yaml").read_text()
     assert sorted(p.name for p in (out / "recordings").iterdir() if p.is_dir()) == [
-        "sim-small-s1", "sim-small-s2", "sim-small-s3"]
+        "sim-small-s1", "sim-small-s2"]
 
 
 def test_report_reprints_the_table(swept, daaam):

@@ -117,8 +117,10 @@ def test_two_runs_on_one_folder_and_a_killed_one(small_recording, tmp_path):
                                 capture_output=True, text=True, timeout=60)
         second_s = time.monotonic() - t0
         assert second.returncode == 2, second.stderr
-        line = second.stderr.strip()
-        assert "\n" not in line and f"pid {first.pid}" in line and "daaam run" in line
+        # stages the first run already finished are up to date (no lock needed); the first one that
+        # would write stops the command in one line
+        line = second.stderr.strip().splitlines()[-1]
+        assert line.startswith("error: ") and f"pid {first.pid}" in line and "daaam run" in line
         assert second_s < 5  # at once: it waits for nothing (about 1 s here, most of it Python's start)
         os.kill(first.pid, signal.SIGKILL)  # killed mid-run: the lock stays behind, stale
         first.wait()

@@ -1,4 +1,4 @@
-"""`daaam sweep`: sim small seeds 1–2 × two variants (and a broken recording) on make, the
+"""`daaam sweep`: a sim small recording and a broken one × two variants (and a broken recording) on make, the
 same on Ray, and every bad sweep file refused in one line before anything runs."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 SWEEP = """\
 recordings:
-  - sim: {preset: small, seeds: 1-2, max_frames: 40}
+  - sim: {preset: small, seeds: [1], max_frames: 40}
   - path: broken.mcap
 variants:
   default: {}
@@ -22,7 +22,7 @@ variants:
 stages: [ingest, map, describe, optimize, cluster]
 evaluations: [memory]
 """
-SIM_RUNS = [f"sim-small-s{s}__{v}" for s in (1, 2) for v in ("default", "oracle")]
+SIM_RUNS = [f"sim-small-s1__{v}" for v in ("default", "oracle")]  # seed lists and ranges: test_globs_…
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_make_runs_the_matrix_and_reports_the_broken_recording(swept):
     assert "oracle" in (out / "variants" / "oracle.yaml").read_text()
     assert "name: oracle" in (out / "runs" / "sim-small-s1__oracle" / "config.yaml").read_text()
     assert sorted(p.name for p in (out / "recordings").iterdir() if p.is_dir()) == [
-        "sim-small-s1", "sim-small-s2"]
+        "sim-small-s1"]
 
 
 def test_report_reprints_the_table(swept, daaam):

@@ -258,9 +258,5 @@ def realtime(
             console.print(f"live view: ws://127.0.0.1:{sink.port} (Foxglove → Open connection → "
                                    "Foxglove WebSocket)")
         feed = ViewFeed(sink)
-    try:
-        summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun, view=feed)
-    finally:
-        if feed is not None:
-            feed.finish(None)
+    summary = run_realtime(Path(src), Path(out), cfg, speed=speed, on_overrun=on_overrun, view=feed)
     print_realtime_summary(summary, Path(out))

@@ -99,3 +99,10 @@ def horizontal_basis(up_world: np.ndarray) -> np.ndarray:
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
     return np.stack([e1, e2])
+
+
+def box_corners(lo_xyz: np.ndarray, hi_xyz: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of the axis-aligned box [lo, hi]; corner k has bit 2 → x, bit 1 → y, bit 0 → z at hi."""
+    lo, hi = np.asarray(lo_xyz, np.float64), np.asarray(hi_xyz, np.float64)
+    bits = (np.arange(8)[:, None] >> np.array([2, 1, 0])[None, :]) & 1
+    return np.where(bits == 1, hi[None, :], lo[None, :])

@@ -17,6 +17,7 @@ Needs the ``foxglove`` extra (``foxglove-sdk``).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,7 @@ class Channels:
 
 # -- message builders -------------------------------------------------------------------------
 
+@functools.cache
 def _m() -> Any:
     return import_foxglove().messages
 
@@ -181,12 +183,7 @@ def object_messages(o: ObjectView, origin_ns: int, up_world: np.ndarray) -> Iter
         return origin_ns + int(round(t * 1e9))
 
     for start, end in o.intervals_s:
-        samples = [(start, o.center_xyz)]
-        if o.dynamic:
-            k = int(np.searchsorted(o.path_t_s, start, side="right")) - 1
-            samples = [(start, o.path_xyz[max(k, 0)])]
-            samples += [(float(t), xyz) for t, xyz in zip(o.path_t_s, o.path_xyz, strict=True) if start < t <= end]
-        for t, xyz in samples:
+        for t, xyz in o.shown(start, end):
             yield ns(t), m.SceneUpdate(entities=[object_entity(o, xyz, ns(t), up_world)])
         yield ns(end), m.SceneUpdate(deletions=[delete_entity(f"object/{o.id}", ns(end) + 1)])
 

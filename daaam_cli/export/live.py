@@ -43,13 +43,12 @@ class ViewOptions:
     host: str = "127.0.0.1"
     port: int = 8765  # foxglove: the WebSocket port (0 = any free one)
     url: str | None = None  # rerun: a viewer's gRPC URL to connect to (default: spawn a viewer)
-    max_rate_hz: float = 30.0  # view updates per second at most (the camera moves at the sensor rate)
 
 
 class FoxgloveSink:
     """The growing graph on a Foxglove WebSocket server (``ws://HOST:PORT``), in the export's topics."""
 
-    def __init__(self, opts: ViewOptions, origin_ns: int = 0):
+    def __init__(self, opts: ViewOptions):
         from daaam_cli.export import foxglove_mcap as fx
 
         fg = fx.import_foxglove()
@@ -61,8 +60,9 @@ class FoxgloveSink:
             raise ConfigError(f"cannot serve the Foxglove view on {opts.host}:{opts.port}: "
                               f"{str(exc).removeprefix('FoxgloveError: ')}") from None
         self.port = int(self.server.port)
+        self.m = fg.messages
         self.channels = fx.Channels(self.context)
-        self.origin_ns = origin_ns
+        self.origin_ns = 0  # the recording's first stamp, set by the runner at its first frame
         self.up = np.array([0.0, 0.0, 1.0])
 
     def _ns(self, t_s: float) -> int:
@@ -72,14 +72,13 @@ class FoxgloveSink:
         self.channels.tf.log(self.fx.camera_transform(T_world_cam, self._ns(t_s)), log_time=self._ns(t_s))
 
     def objects(self, t_s: float, objects: list[ObjectView], removed: list[int]) -> None:
-        m = self.fx.import_foxglove().messages
         ns = self._ns(t_s)
-        update = m.SceneUpdate(deletions=[self.fx.delete_entity(f"object/{i}", ns) for i in removed],
+        update = self.m.SceneUpdate(deletions=[self.fx.delete_entity(f"object/{i}", ns) for i in removed],
                                entities=[self.fx.object_entity(o, o.center_xyz, ns, self.up) for o in objects])
         self.channels.scene["objects"].log(update, log_time=ns)
 
     def scene(self, view: SceneView) -> None:
-        m = self.fx.import_foxglove().messages
+        m = self.m
         self.up = view.up_world
         ns = self._ns(view.span_s[1])
         all_gone = m.SceneUpdate(deletions=[m.SceneEntityDeletion(timestamp=self.fx.stamp(ns),
@@ -114,7 +113,6 @@ class RerunSink:
         except Exception as exc:
             where = opts.url or "a spawned viewer (is the `rerun` viewer installed, and is there a display?)"
             raise ConfigError(f"cannot reach the Rerun view at {where}: {exc}") from None
-        self.live_ids: set[int] = set()
         self.origin_ns = 0
 
     def camera(self, t_s: float, T_world_cam: np.ndarray) -> None:
@@ -125,11 +123,9 @@ class RerunSink:
 
         self.rec.set_time(self.rx.TIMELINE, duration=t_s)
         for o in objects:
-            self.rec.log(f"world/objects/{o.id}", self.rx._box(rr, o, o.center_xyz))
-            self.live_ids.add(o.id)
+            self.rec.log(f"world/objects/{o.id}", self.rx.box(rr, o, o.center_xyz))
         for i in removed:
             self.rec.log(f"world/objects/{i}", rr.Clear(recursive=True))
-            self.live_ids.discard(i)
 
     def scene(self, view: SceneView) -> None:
         import rerun as rr
@@ -144,19 +140,16 @@ class RerunSink:
         self.rec.disconnect()
 
 
-def open_sink(opts: ViewOptions, origin_ns: int = 0) -> LiveSink:
-    """The sink of ``opts.kind``, started (a bad kind, a busy port or a missing extra: ConfigError)."""
-    if opts.kind == "foxglove":
-        return FoxgloveSink(opts, origin_ns)
-    if opts.kind == "rerun":
-        return RerunSink(opts)
-    raise ConfigError(f"unknown view {opts.kind!r}; choose from {', '.join(VIEWS)}")
-
-
 def check_view(kind: str | None) -> None:
     """Refuse an unknown view name at once (before a server or a run starts)."""
     if kind is not None and kind not in VIEWS:
         raise ConfigError(f"unknown view {kind!r}; choose from {', '.join(VIEWS)}")
+
+
+def open_sink(opts: ViewOptions) -> LiveSink:
+    """The sink of ``opts.kind``, started (a bad kind, a busy port or a missing extra: ConfigError)."""
+    check_view(opts.kind)
+    return FoxgloveSink(opts) if opts.kind == "foxglove" else RerunSink(opts)
 
 
 class ViewFeed:

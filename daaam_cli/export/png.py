@@ -25,19 +25,22 @@ _RINGS_PX = (5.0, 16.0, 30.0, 46.0, 64.0)
 _DIRECTIONS = [(1, 1), (1, -1), (-1, 1), (-1, -1), (1, 0), (-1, 0), (0, 1), (0, -1)]
 
 
+Box = tuple[float, float, float, float]  # x0, y0, x1, y1 in display pixels
+
+
 @dataclass
 class PlacedLabel:
     text: str
     anchor_px: tuple[float, float]
-    box_px: tuple[float, float, float, float]  # x0, y0, x1, y1 in display pixels
+    box_px: Box
     leader: bool
 
 
-def _overlaps(a: tuple[float, float, float, float], b: tuple[float, float, float, float], pad: float = 1.0) -> bool:
+def _overlaps(a: Box, b: Box, pad: float = 1.0) -> bool:
     return a[0] < b[2] + pad and b[0] < a[2] + pad and a[1] < b[3] + pad and b[1] < a[3] + pad
 
 
-def place_labels(ax: Any, items: list[tuple[np.ndarray, str]], taken: list[tuple[float, float, float, float]],
+def place_labels(ax: Any, items: list[tuple[np.ndarray, str]], taken: list[Box],
                  fontsize: float = 6.5) -> list[PlacedLabel]:
     """Put each (data xy, text) where it overlaps nothing placed yet; those with no room are left out."""
     fig = ax.figure
@@ -46,54 +49,53 @@ def place_labels(ax: Any, items: list[tuple[np.ndarray, str]], taken: list[tuple
     bounds = (frame.x0 + 2, frame.y0 + 2, frame.x1 - 2, frame.y1 - 2)
     placed: list[PlacedLabel] = []
     anchors = ax.transData.transform(np.asarray([xy for xy, _ in items], np.float64).reshape(-1, 2))
-    # obstacles: what is taken already, every labelled marker, and the leader lines drawn so far
-    boxes = list(taken) + [(x - 3, y - 3, x + 3, y + 3) for x, y in anchors]
-    leaders: list[np.ndarray] = []  # sampled points along each leader line
-    for (xy, text), ax_px in zip(items, anchors, strict=True):
+    # obstacles: what is taken already, the labels placed so far, every labelled marker but a label's
+    # own, and the leader lines drawn so far (sampled points along each)
+    boxes = list(taken)
+    markers = [(x - 3, y - 3, x + 3, y + 3) for x, y in anchors]
+    leaders: list[np.ndarray] = []
+    for k, ((xy, text), ax_px) in enumerate(zip(items, anchors, strict=True)):
         probe = ax.text(0, 0, text, fontsize=fontsize)
         ext = probe.get_window_extent(renderer)
         probe.remove()
-        w, h = ext.width + 2, ext.height + 2
-        for ring in _RINGS_PX:
-            spot = None
-            for dx, dy in _DIRECTIONS:
-                cx, cy = ax_px[0] + dx * ring, ax_px[1] + dy * ring
-                x0 = cx if dx > 0 else cx - w if dx < 0 else cx - w / 2
-                y0 = cy if dy > 0 else cy - h if dy < 0 else cy - h / 2
-                box = (x0, y0, x0 + w, y0 + h)
-                inside = box[0] >= bounds[0] and box[1] >= bounds[1] and box[2] <= bounds[2] and box[3] <= bounds[3]
-                if not inside or any(_overlaps(box, b) for b in boxes if not _is_marker(b, ax_px)):
-                    continue
-                if any(_contains(box, pts) for pts in leaders):
-                    continue
-                if ring > _RINGS_PX[0]:
-                    line = _samples(ax_px, _nearest_point(box, ax_px))
-                    if any(_contains(b, line) for b in boxes if not _is_marker(b, ax_px)):
-                        continue
-                spot = box
-                break
-            if spot is not None:
-                break
+        obstacles = boxes + markers[:k] + markers[k + 1:]
+        spot, line = _free_spot(ax_px, ext.width + 2, ext.height + 2, bounds, obstacles, leaders)
         if spot is None:
             continue
         boxes.append(spot)
-        placed.append(PlacedLabel(text, (float(ax_px[0]), float(ax_px[1])), spot, ring > _RINGS_PX[0]))
-        if placed[-1].leader:
-            leaders.append(_samples(ax_px, _nearest_point(spot, ax_px)))
+        placed.append(PlacedLabel(text, (float(ax_px[0]), float(ax_px[1])), spot, line is not None))
+        if line is not None:
+            leaders.append(line)
         # draw at the box's lower-left corner, in data coordinates
         corner = ax.transData.inverted().transform([[spot[0] + 1, spot[1] + 1]])[0]
         ax.text(corner[0], corner[1], text, fontsize=fontsize, ha="left", va="bottom", zorder=6,
                 bbox={"facecolor": "white", "alpha": 0.75, "lw": 0, "pad": 0.5})
-        if placed[-1].leader:
-            near = _nearest_point(spot, ax_px)
-            end = ax.transData.inverted().transform([near])[0]
+        if line is not None:
+            end = ax.transData.inverted().transform([_nearest_point(spot, ax_px)])[0]
             ax.plot([xy[0], end[0]], [xy[1], end[1]], color="0.35", lw=0.5, zorder=5)
     return placed
 
 
-def _is_marker(box: tuple[float, float, float, float], p: np.ndarray) -> bool:
-    """The obstacle box of the marker at ``p`` itself (a label may sit next to its own marker)."""
-    return abs((box[0] + box[2]) / 2 - p[0]) < 1e-6 and abs((box[1] + box[3]) / 2 - p[1]) < 1e-6
+def _free_spot(p: np.ndarray, w: float, h: float, bounds: Box, obstacles: list[Box],
+               leaders: list[np.ndarray]) -> tuple[Box | None, np.ndarray | None]:
+    """The nearest spot around ``p`` for a w × h label that stays in ``bounds``, overlaps no obstacle
+    and no leader line, and (away from the marker) whose own leader crosses no obstacle:
+    (its box or None, the sampled leader line or None when the label sits at its marker)."""
+    for ring in _RINGS_PX:
+        for dx, dy in _DIRECTIONS:
+            cx, cy = p[0] + dx * ring, p[1] + dy * ring
+            x0 = cx if dx > 0 else cx - w if dx < 0 else cx - w / 2
+            y0 = cy if dy > 0 else cy - h if dy < 0 else cy - h / 2
+            box = (x0, y0, x0 + w, y0 + h)
+            if not (box[0] >= bounds[0] and box[1] >= bounds[1] and box[2] <= bounds[2] and box[3] <= bounds[3]):
+                continue
+            if any(_overlaps(box, b) for b in obstacles) or any(_contains(box, pts) for pts in leaders):
+                continue
+            line = _samples(p, _nearest_point(box, p)) if ring > _RINGS_PX[0] else None
+            if line is not None and any(_contains(b, line) for b in obstacles):
+                continue
+            return box, line
+    return None, None
 
 
 def _samples(a: np.ndarray, b: tuple[float, float], n: int = 12) -> np.ndarray:
@@ -102,11 +104,11 @@ def _samples(a: np.ndarray, b: tuple[float, float], n: int = 12) -> np.ndarray:
     return np.asarray(a, np.float64) * (1 - t) + np.asarray(b, np.float64) * t
 
 
-def _contains(box: tuple[float, float, float, float], pts: np.ndarray) -> bool:
+def _contains(box: Box, pts: np.ndarray) -> bool:
     return bool(np.any((pts[:, 0] > box[0]) & (pts[:, 0] < box[2]) & (pts[:, 1] > box[1]) & (pts[:, 1] < box[3])))
 
 
-def _nearest_point(box: tuple[float, float, float, float], p: np.ndarray) -> tuple[float, float]:
+def _nearest_point(box: Box, p: np.ndarray) -> tuple[float, float]:
     return float(np.clip(p[0], box[0], box[2])), float(np.clip(p[1], box[1], box[3]))
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from daaam_cli.artifacts.atomic import atomic_path
-from daaam_cli.core.geometry import horizontal_basis
+from daaam_cli.core.geometry import box_corners, horizontal_basis
 from daaam_cli.errors import ArtifactError
 from daaam_cli.export.scene import ObjectView, SceneView
 
@@ -152,8 +152,7 @@ def render_scene(view: SceneView, width: int = 1280, height: int = 800, max_labe
                 cv2.circle(img, tuple(int(x) for x in np.round(p)), 5, tuple(int(x) for x in c), -1, cv2.LINE_AA)
     ranked = sorted(view.objects, key=lambda o: (-o.num_observations, o.id))
     for rank, o in enumerate(ranked):
-        lo, hi = o.center_xyz - o.half_size_xyz, o.center_xyz + o.half_size_xyz
-        corners = np.array([[x, y, zz] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for zz in (lo[2], hi[2])])
+        corners = box_corners(o.center_xyz - o.half_size_xyz, o.center_xyz + o.half_size_xyz)
         colour = tuple(int(c) for c in o.color_rgb)
         for i, j in _EDGES:  # the most observed objects' boxes bold, the rest thin
             _polyline(img, cam, depth, corners[[i, j]], colour, 2 if rank < max_labels else 1, samples_per_m=120.0)

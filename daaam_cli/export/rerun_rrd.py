@@ -91,7 +91,7 @@ def log_camera(rec: Any, t_s: np.ndarray, T_world_cam: np.ndarray) -> None:
                                                     mat3x3=T_world_cam[:, :3, :3]))
 
 
-def _box(rr: Any, o: ObjectView, center: np.ndarray) -> Any:
+def box(rr: Any, o: ObjectView, center: np.ndarray) -> Any:
     return rr.Boxes3D(centers=[center], half_sizes=[o.half_size_xyz], labels=[o.label], colors=[o.color_rgb],
                       show_labels=True)
 
@@ -101,23 +101,13 @@ def log_object(rec: Any, o: ObjectView) -> None:
     rr = import_rerun()
     path = f"world/objects/{o.id}"
     for start, end in o.intervals_s:
-        rec.set_time(TIMELINE, duration=start)
-        rec.log(path, _box(rr, o, o.center_xyz if not o.dynamic else _at(o, start)))
-        if o.dynamic:
-            for t, xyz in zip(o.path_t_s, o.path_xyz, strict=True):
-                if start < t <= end:
-                    rec.set_time(TIMELINE, duration=float(t))
-                    rec.log(path, _box(rr, o, xyz))
+        for t, center in o.shown(start, end):
+            rec.set_time(TIMELINE, duration=t)
+            rec.log(path, box(rr, o, center))
         rec.set_time(TIMELINE, duration=end + 1e-6)  # just after its last sighting (which stays visible)
         rec.log(path, rr.Clear(recursive=False))
     if o.dynamic and len(o.path_xyz) > 1:
         rec.log(f"{path}/path", rr.LineStrips3D([o.path_xyz], colors=[o.color_rgb], radii=0.01), static=True)
-
-
-def _at(o: ObjectView, t: float) -> np.ndarray:
-    """A dynamic object's box centre at time ``t`` (the latest trajectory sample at or before it)."""
-    k = int(np.searchsorted(o.path_t_s, t, side="right")) - 1
-    return o.path_xyz[max(k, 0)]
 
 
 def log_images(rec: Any, view: SceneView) -> None:

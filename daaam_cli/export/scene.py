@@ -42,6 +42,15 @@ class ObjectView:
     path_t_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # dynamic objects: trajectory times
     path_xyz: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # box centre along the trajectory
 
+    def shown(self, start_s: float, end_s: float) -> list[tuple[float, np.ndarray]]:
+        """(time, box centre) to draw over one observation interval: its start, then (dynamic objects)
+        every trajectory sample after it up to its end, each at the latest sample at or before it."""
+        if not self.dynamic:
+            return [(start_s, self.center_xyz)]
+        k = int(np.searchsorted(self.path_t_s, start_s, side="right")) - 1
+        return [(start_s, self.path_xyz[max(k, 0)])] + [
+            (float(t), xyz) for t, xyz in zip(self.path_t_s, self.path_xyz, strict=True) if start_s < t <= end_s]
+
 
 @dataclass
 class RegionView:

@@ -48,8 +48,8 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
         raise ConfigError(f"unknown export format(s) {', '.join(unknown)}; choose from {', '.join(fmt.FORMATS)}")
     check_viewer_extras(chosen)
     outputs = [f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}" for f in chosen]
-    viewer = [cfg.export.rrd_images_every, cfg.export.viewer_max_triangles] if set(chosen) & set(fmt.VIEWER_FORMATS) \
-        else []
+    needs_scene = bool(set(chosen) & set(fmt.VIEWER_FORMATS))
+    viewer = [cfg.export.rrd_images_every, cfg.export.viewer_max_triangles] if needs_scene else []
     fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, *viewer, rec.get("fingerprint"))
 
     def body() -> dict[str, Any]:
@@ -57,7 +57,7 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
         written = {}
         extra: dict[str, Any] = {}
         scene = None
-        if set(chosen) & set(fmt.VIEWER_FORMATS):
+        if needs_scene:
             from daaam_cli.export.scene import build_scene
 
             scene = build_scene(run.path, graph, cfg.export.rrd_images_every, cfg.export.viewer_max_triangles)

@@ -98,6 +98,7 @@ def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray,
                    boxes: dict[int, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[int, Any]:
     """Each live track's geometry for the describer; with ``boxes``, also its world box (the
     geometry's gravity-aligned box turned back into the world: no second pass over the points)."""
+    from daaam_cli.core.geometry import box_corners
     from daaam_cli.describe.context import align_to_up, fragment_geometry
 
     R = align_to_up(up)
@@ -112,10 +113,8 @@ def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray,
         for t, g in geometry.items():
             if not len(pts[t]):
                 continue
-            lo_a = np.array([*g.footprint_min, g.bottom_m + floor_h])
-            hi_a = np.array([*g.footprint_max, g.top_m + floor_h])
-            corners = np.array([[x, y, z] for x in (lo_a[0], hi_a[0]) for y in (lo_a[1], hi_a[1])
-                                for z in (lo_a[2], hi_a[2])]) @ R  # aligned → world (R is a rotation)
+            corners = box_corners([*g.footprint_min, g.bottom_m + floor_h],
+                                  [*g.footprint_max, g.top_m + floor_h]) @ R  # aligned → world (R: a rotation)
             boxes[t] = (corners.min(axis=0), corners.max(axis=0))
     return geometry
 
@@ -125,8 +124,18 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
     """Run everything with mapping and description concurrent with a sensor-rate replay.
 
     ``view``: a started :class:`~daaam_cli.export.live.ViewFeed` that shows the growing graph
-    (camera per frame, tracks per window, descriptions as they come, the final graph at the end).
+    (camera per frame, tracks per window, descriptions as they come, the final graph at the end);
+    it is stopped however the run ends.
     """
+    try:
+        return _run_realtime(src, out, cfg, speed, on_overrun, queue_frames, view)
+    finally:
+        if view is not None:
+            view.finish(None)  # a no-op once the final graph was shown
+
+
+def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str, queue_frames: int,
+                  view: Any) -> dict[str, Any]:
     from daaam_cli.artifacts import frames as frames_artifact
     from daaam_cli.artifacts import layout
     from daaam_cli.artifacts import map_tables as mt
@@ -275,17 +284,11 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
         t.start()
     try:
         ingest = run_ingest(Path(src), Path(out), cfg, force=True, on_frame=on_frame)
-    except BaseException:
-        if view is not None:
-            view.finish(None)
-        raise
     finally:
         frames_q.put(_DONE)
         for t in threads:
             t.join()
     if errors:
-        if view is not None:
-            view.finish(None)
         raise errors[0]
     step = state.get("step")
     if step is None:
@@ -340,17 +343,13 @@ def run_realtime(src: Path, out: Path, cfg: Any, speed: float = 1.0, on_overrun:
     from daaam_cli.batch import stage_runner
 
     outcomes = {"ingest": ingest, "map": map_summary}
-    try:
-        for name in ("optimize", "cluster", "export"):
-            outcomes[name] = stage_runner(name)(Path(out), cfg, force=True)
-    finally:
-        if view is not None:
-            from daaam_cli.artifacts.scene_graph_io import load_scene_graph
-            from daaam_cli.export.scene import build_scene
+    for name in ("optimize", "cluster", "export"):
+        outcomes[name] = stage_runner(name)(Path(out), cfg, force=True)
+    if view is not None:
+        from daaam_cli.artifacts.scene_graph_io import load_scene_graph
+        from daaam_cli.export.scene import build_scene
 
-            done = "export" in outcomes
-            view.finish(build_scene(run.path, load_scene_graph(run.path), 0, cfg.export.viewer_max_triangles)
-                        if done else None)
+        view.finish(build_scene(run.path, load_scene_graph(run.path), 0, cfg.export.viewer_max_triangles))
     summary = {"realtime": report.to_dict(), "stages": {k: v.result for k, v in outcomes.items()}}
     if view is not None:
         summary["view"] = {"updates_posted": view.posted, "updates_published": view.published,

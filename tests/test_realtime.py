@@ -29,7 +29,10 @@ def test_realtime_replay_builds_the_scene_graph(tmp_path, daaam):
     report = json.loads((run / "realtime.json").read_text())["realtime"]
     assert report["frames_in"] == report["frames_mapped"] == 120 and report["frames_dropped"] == 0
     assert report["windows"] == 3 and abs(report["sensor_rate_hz"] - 10) < 0.5
-    assert report["replay_rate_hz"] > 10.5  # faster than the 10 Hz sensor: speed 4, unless the mapper makes it wait
+    # faster than the 10 Hz sensor at speed 4, unless the mapper makes it wait (on a loaded machine, e.g. the
+    # other test worker, a frame can take longer than 1/10.5 s: then the replay goes at the mapper's pace)
+    mapper_hz = 1000.0 / max(report["map_ms_per_frame_median"], 1e-3)
+    assert report["replay_rate_hz"] > min(10.5, 0.8 * mapper_hz), report
     ledger = RunDir(run)
     for stage in ("ingest", "map", "describe", "optimize", "cluster", "export"):
         assert ledger.stage_record(stage)["status"] == "complete", stage

@@ -311,4 +311,7 @@ def test_no_camera_info_and_no_pose(daaam, scene, tmp_path: Path) -> None:  # no
     bag = bf.write_bag(tmp_path / "a.bag", scene, bf.BagSpec(camera_info=False))
     assert_refused(daaam, bag.path, tmp_path / "run", "CameraInfo")
     bag = bf.write_bag(tmp_path / "b.bag", scene, bf.BagSpec(pose="none"))
-    assert_refused(daaam, bag.path, tmp_path / "run", f"no pose source for the camera frame '{bf.CAMERA}'")
+    # With --poses given a bag without poses is refused; by default (auto) they are estimated
+    # (tests/test_poses.py).
+    assert_refused(daaam, bag.path, tmp_path / "run", f"no pose source for the camera frame '{bf.CAMERA}'",
+                   args=("--poses", "given"))

@@ -23,7 +23,7 @@ from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
 from daaam_cli.errors import ArtifactError
 
 FORMAT = "daaam.frames"
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"  # 1.1: pose_ok, pose_confidence (estimated poses)
 MAJOR = 1
 
 RGB_ENCODINGS = ("jpeg", "png", "raw_rgb8")
@@ -55,15 +55,20 @@ def schema() -> Any:
         pa.field("depth_stamp_ns", pa.int64()),
         pa.field("instance_encoding", pa.string()),
         pa.field("instance_bytes", pa.binary()),
+        # Estimated poses only (null when the recording gave them): False where tracking failed
+        # (T_world_cam is then NaN and readers skip the frame), and the tracker's confidence.
+        pa.field("pose_ok", pa.bool_()),
+        pa.field("pose_confidence", pa.float32()),
     ])
 
 
 @dataclass
 class EncodedFrame:
-    """A frame as stored: images still encoded. Produced by sources, consumed by the writer."""
+    """A frame as stored: images still encoded. Produced by sources, consumed by the writer.
+    ``T_world_cam`` is None when the source has no pose for it (poses are then estimated)."""
 
     stamp_ns: int
-    T_world_cam: np.ndarray
+    T_world_cam: np.ndarray | None
     intrinsics: CameraIntrinsics
     rgb_encoding: str
     rgb_bytes: bytes
@@ -74,6 +79,11 @@ class EncodedFrame:
     depth_stamp_ns: int | None = None
     instance_encoding: str | None = None
     instance_bytes: bytes | None = None
+    pose_ok: bool | None = None
+    pose_confidence: float | None = None
+
+
+_NO_POSE = [float("nan")] * 16
 
 
 # -- decoding -------------------------------------------------------------------------------
@@ -173,7 +183,8 @@ class FramesWriter:
         self._writer.write({
             "frame_index": [self.count + i for i in range(len(fs))],
             "stamp_ns": [int(f.stamp_ns) for f in fs],
-            "T_world_cam": [np.asarray(f.T_world_cam, dtype=np.float64).reshape(16).tolist() for f in fs],
+            "T_world_cam": [_NO_POSE if f.T_world_cam is None else
+                            np.asarray(f.T_world_cam, dtype=np.float64).reshape(16).tolist() for f in fs],
             "fx": [f.intrinsics.fx for f in fs],
             "fy": [f.intrinsics.fy for f in fs],
             "cx": [f.intrinsics.cx for f in fs],
@@ -190,6 +201,8 @@ class FramesWriter:
             "depth_stamp_ns": [f.depth_stamp_ns for f in fs],
             "instance_encoding": [f.instance_encoding for f in fs],
             "instance_bytes": [f.instance_bytes for f in fs],
+            "pose_ok": [f.pose_ok for f in fs],
+            "pose_confidence": [f.pose_confidence for f in fs],
         })
         self.count += len(fs)
         self._pending = []
@@ -245,13 +258,18 @@ def iter_frames(
     start: int = 0,
     stop: int | None = None,
 ) -> Iterator[RGBDFrame]:
-    """Decode frames in order. ``with_images=False`` skips image decoding (empty arrays)."""
+    """Decode frames in order. ``with_images=False`` skips image decoding (empty arrays).
+    Frames whose estimated pose failed (``pose_ok`` false) are skipped."""
     cols = None if with_images else [
         "frame_index", "stamp_ns", "T_world_cam", "fx", "fy", "cx", "cy", "width", "height", "distortion",
+        *_pose_columns(path),
     ]
     for batch in iter_batches(path, FORMAT, MAJOR, columns=cols, batch_size=batch_size):
         rows = batch.to_pydict()
+        ok = rows.get("pose_ok") or [None] * batch.num_rows
         for i in range(batch.num_rows):
+            if ok[i] is False:
+                continue
             idx = rows["frame_index"][i]
             if idx < start:
                 continue
@@ -273,14 +291,51 @@ def iter_frames(
             yield RGBDFrame(idx, int(rows["stamp_ns"][i]), T, intr, rgb, depth, extras)
 
 
+def _pose_columns(path: Path) -> list[str]:
+    """``pose_ok`` when the file has it (schema ≥ 1.1)."""
+    import pyarrow.parquet as pq
+
+    return ["pose_ok"] if "pose_ok" in pq.read_schema(path).names else []
+
+
 def read_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps_ns (N,), T_world_cam (N, 4, 4)) without touching the images."""
+    """(stamps_ns (N,), T_world_cam (N, 4, 4)) of the posed frames, without touching the images."""
     from daaam_cli.artifacts.parquet_io import read_table
 
-    table = read_table(path, FORMAT, MAJOR, columns=["stamp_ns", "T_world_cam"])
+    table = read_table(path, FORMAT, MAJOR, columns=["stamp_ns", "T_world_cam", *_pose_columns(path)])
     stamps = table.column("stamp_ns").to_numpy()
     T = np.asarray(table.column("T_world_cam").combine_chunks().flatten().to_numpy(), dtype=np.float64)
-    return stamps, T.reshape(-1, 4, 4)
+    T = T.reshape(-1, 4, 4)
+    if "pose_ok" in table.column_names:
+        keep = np.asarray([v is not False for v in table.column("pose_ok").to_pylist()])
+        stamps, T = stamps[keep], T[keep]
+    return stamps, T
+
+
+def rewrite_poses(src: Path, dst: Path, config_hash: str, extra: dict[str, Any], T_world_cam: np.ndarray,
+                  ok: np.ndarray, confidence: np.ndarray) -> None:
+    """``dst``: the frames of ``src`` (row group by row group) with new poses, ``pose_ok`` and
+    ``pose_confidence`` (NaN poses where not ok). Written atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pf = pq.ParquetFile(src)
+    header = TableHeader(format=FORMAT, schema_version=SCHEMA_VERSION, config_hash=config_hash, extra=extra)
+    with TableWriter(dst, schema(), header) as writer:
+        start = 0
+        for g in range(pf.num_row_groups):
+            table = pf.read_row_group(g)
+            n = table.num_rows
+            rows = slice(start, start + n)
+            T = np.where(ok[rows, None, None], T_world_cam[rows], np.nan).reshape(n, 16)
+            table = table.set_column(table.schema.get_field_index("T_world_cam"), "T_world_cam",
+                                     pa.array(list(T), type=pa.list_(pa.float64(), 16)))
+            table = table.set_column(table.schema.get_field_index("pose_ok"), "pose_ok",
+                                     pa.array(ok[rows].tolist(), type=pa.bool_()))
+            table = table.set_column(table.schema.get_field_index("pose_confidence"), "pose_confidence",
+                                     pa.array(confidence[rows].astype(np.float32), type=pa.float32()))
+            writer.write_arrow(table)
+            start += n
 
 
 class FrameReader:

@@ -16,6 +16,7 @@ STAGES = ("ingest", "map", "describe", "optimize", "cluster", "export")
 
 # ingest
 FRAMES = "ingest/frames.parquet"
+FRAMES_UNPOSED = "ingest/.frames_unposed.parquet"  # staging while poses are estimated
 INGEST_SUMMARY = "ingest/summary.json"
 
 

@@ -130,6 +130,12 @@ class TableWriter:
         self._writer.write_table(batch)
         self.rows += batch.num_rows
 
+    def write_arrow(self, table: Any) -> None:
+        """One row group from a pyarrow table with this writer's columns."""
+        table = table.cast(self.schema)
+        self._writer.write_table(table)
+        self.rows += table.num_rows
+
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         try:
             self._writer.close()

@@ -80,16 +80,19 @@ def ingest(
     world_frame: Annotated[Optional[str], typer.Option("--world-frame")] = None,
     camera_frame: Annotated[Optional[str], typer.Option("--camera-frame")] = None,
     max_frames: Annotated[Optional[int], typer.Option("--max-frames", help="Stop after N frames.")] = None,
+    poses: Annotated[Optional[str], typer.Option(
+        "--poses", help="given | estimate | auto (default: estimate only when the recording has no poses).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Read RGB, depth, intrinsics and poses into RUN/ingest/frames.parquet."""
+    """Read RGB, depth, intrinsics and poses into RUN/ingest/frames.parquet (estimating the poses
+    by RGB-D odometry with loop closure when the recording has none)."""
     from daaam_cli.cli.summaries import print_ingest_summary
     from daaam_cli.ingest.stage import run_ingest
 
     flags = {"format": format, "rgb_topic": rgb_topic, "depth_topic": depth_topic,
              "camera_info_topic": camera_info_topic, "instance_topic": instance_topic, "pose_topic": pose_topic, "world_frame": world_frame,
-             "camera_frame": camera_frame, "max_frames": max_frames}
+             "camera_frame": camera_frame, "max_frames": max_frames, "poses": poses}
     cfg = opts.load_config_for(out)
     for key, value in flags.items():  # explicit flags win over config files and --set
         if value is not None:
@@ -174,15 +177,16 @@ def export(
     run: Annotated[Path, typer.Argument(help="Run directory (after cluster), or a recording.")],
     out: OutOpt = None,
     formats: Annotated[Optional[list[str]], typer.Option(
-        "--format", help="json, graphml, spark-dsg, png, render (3D picture), rrd (Rerun), mcap (Foxglove) "
-                         "(repeatable; default: "
-                         "export.formats).")] = None,
+        "--format", help="json, graphml, spark-dsg, png, render (3D picture), rrd (Rerun), mcap (Foxglove), "
+                         "colmap (a COLMAP model of the cameras and poses; needs only ingest) "
+                         "(repeatable; default: export.formats).")] = None,
     rrd_images: Annotated[Optional[int], typer.Option(
         "--rrd-images", help="rrd/mcap: also write every N-th colour frame (rrd: with the objects' masks).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
-    """Write the scene graph as JSON, GraphML, Spark-DSG, a top-down picture, and Rerun / Foxglove files."""
+    """Write the scene graph as JSON, GraphML, Spark-DSG, a top-down picture, and Rerun / Foxglove files;
+    the cameras and poses as a COLMAP model."""
     from daaam_cli.cli.summaries import print_stage_result
     from daaam_cli.export.stage import run_export
 

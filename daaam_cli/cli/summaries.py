@@ -47,6 +47,12 @@ def print_ingest_summary(outcome: StageOutcome, out: Path) -> None:
         table.add_row("image size", f"{size[0]}×{size[1]}")
     table.add_row("dropped", f"{s.get('dropped_no_pair')} unpaired, {s.get('dropped_no_pose')} without pose, "
                   f"{s.get('dropped_other')} other (of {s.get('candidates')} candidates)")
+    poses = s.get("poses") or {}
+    if poses.get("source") == "estimated":
+        table.add_row("poses", f"estimated (RGB-D odometry, {poses.get('loop_closures')} loop closures): "
+                      f"{poses.get('frames_tracked')} tracked, {poses.get('frames_flagged')} flagged, "
+                      f"{poses.get('keyframes')} keyframes, {poses.get('ms_per_frame')} ms per frame; "
+                      f"up from {poses.get('up_from')}")
     up = s.get("up_world")
     table.add_row("world up", _vec(up) if up else "unknown (estimated by map)")
     if s.get("platform") and s["platform"] != "unknown":

@@ -8,7 +8,7 @@ runtime:
 # Reading recordings.
 ingest:
   # Source format: auto, rosbag (ROS 1 .bag / ROS 2 bag folder or .db3/.mcap), mcap, tum, 7scenes,
-  # replica, icl.
+  # replica, icl, colmap.
   format: auto
   # Colour image topic (auto-detected when unambiguous).
   rgb_topic: null
@@ -38,6 +38,61 @@ ingest:
   stride: 1
   # Frames per Parquet row group (streaming granularity).
   row_group_frames: 64
+  # Camera poses: given (from the recording: tf, pose topic, pose files), estimate (RGB-D odometry
+  # with loop closure, ignoring any given), auto (given when the recording has them, else estimated).
+  poses: auto
+  # Pose estimation (`ingest.poses: estimate`, or `auto` on a recording without poses).
+  estimate:
+    # Image scale the tracker works at (0.5: 320×240 from 640×480).
+    resolution_scale: 0.5
+    # Voxel size of the local TSDF model that frames are tracked against, metres.
+    voxel_size_m: 0.02
+    # Depth beyond this is ignored by the tracker, metres.
+    depth_max_m: 4.0
+    # Largest point-to-model distance counted as a correspondence when tracking, metres.
+    depth_diff_m: 0.07
+    # Integrate a tracked frame into the model and re-render it every n-th frame (the render costs
+    # most).
+    model_update_every: 2
+    # A frame whose share of pixels matching the model is below this has lost tracking (flagged).
+    min_fitness: 0.25
+    # A frame-to-frame motion larger than this is a tracking failure (flagged), metres.
+    max_step_m: 0.25
+    # After this many failed frames in a row the local model restarts from the last good pose.
+    max_lost_frames: 30
+    # Capacity of the local model in 16³-voxel blocks (80 kB each; the 7-Scenes kitchen needs 740 at 2
+    # cm); when it is nearly full the model restarts at the current pose, so memory stays bounded on
+    # long recordings.
+    model_blocks: 3000
+    # New keyframe after this much motion, metres.
+    keyframe_translation_m: 0.15
+    # … or this much rotation, degrees.
+    keyframe_rotation_deg: 15.0
+    # … or this many frames.
+    keyframe_max_frames: 30
+    # Close loops between keyframes (place candidates + ICP check) and solve a pose graph (gtsam).
+    loop_closure: true
+    # Keyframes closer in time than this are never loop candidates (tracking links them already).
+    loop_min_gap_frames: 150
+    # Candidate keyframes lie within this distance of the current estimate, metres.
+    loop_radius_m: 1.0
+    # … and look within this angle of it, degrees.
+    loop_max_angle_deg: 45.0
+    # Geometric checks per keyframe: the most similar candidates by appearance.
+    loop_candidates: 3
+    # ICP overlap a loop needs to be accepted (share of points within the inlier distance).
+    loop_min_fitness: 0.4
+    # … and its largest inlier RMSE, metres.
+    loop_max_rmse_m: 0.02
+    # The dense RGB-D check may move the ICP result by at most this, metres.
+    loop_agreement_m: 0.05
+    # A loop that would move a keyframe further than this from its tracked pose is rejected, metres.
+    loop_max_correction_m: 0.5
+    # A frame with a smaller share of valid depth pixels has no usable depth.
+    min_valid_depth: 0.1
+    # Level the world: z up from the floor plane (RANSAC over keyframe points), or from an IMU's
+    # gravity when the recording has one.
+    up_from_floor: true
 # Fragments, tracking, 3D lifting, background volume, places (`daaam map`).
 map:
   # Per-frame segmentation.
@@ -602,7 +657,8 @@ cluster:
 # Export formats (`daaam export`).
 export:
   # Any of json, graphml, spark-dsg, png (top view), render (a 3D picture), rrd (Rerun; the rerun
-  # extra), mcap (Foxglove; the foxglove extra).
+  # extra), mcap (Foxglove; the foxglove extra), colmap (cameras and poses as a COLMAP model, a
+  # folder).
   formats: [json, graphml, spark-dsg, png]
   # Include the feature vectors in scene_graph.json (the query tools read
   # RUN/cluster/scene_graph.json).
@@ -612,6 +668,10 @@ export:
   # render, rrd and mcap: the background mesh is decimated to at most this many triangles (0 = as
   # mapped).
   viewer_max_triangles: 200000
+  # colmap: every N-th frame becomes an image of the model.
+  colmap_every: 1
+  # colmap: also write the images (and depth PNGs) the model names, so the folder is a dataset.
+  colmap_images: true
 # The tool-calling query agent and its LLM endpoint.
 query:
   # Base URL of an OpenAI-compatible chat-completions server; requests go to

@@ -18,10 +18,12 @@ from daaam_cli.core.scene_graph import SceneGraph
 from daaam_cli.export.png import write_png
 from daaam_cli.models.detector import COCO_CLASSES
 
-FORMATS = ("json", "graphml", "spark-dsg", "png", "render", "rrd", "mcap")
+FORMATS = ("json", "graphml", "spark-dsg", "png", "render", "rrd", "mcap", "colmap")
 FILENAMES = {"json": "scene_graph.json", "graphml": "scene_graph.graphml", "spark-dsg": "scene_graph.sparkdsg.json",
              "png": "scene_graph.png", "render": "scene_graph_3d.png", "rrd": "scene_graph.rrd",
-             "mcap": "scene_graph.mcap"}
+             "mcap": "scene_graph.mcap", "colmap": "colmap"}
+# need only the ingested frames (and the map's mesh when there is one), not a scene graph
+FRAME_FORMATS = ("colmap",)
 # drawn from the run's whole scene (mesh, camera, images), not the graph alone
 VIEWER_FORMATS = ("render", "rrd", "mcap")
 

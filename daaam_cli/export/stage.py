@@ -14,17 +14,22 @@ from daaam_cli.errors import ConfigError
 from daaam_cli.export import formats as fmt
 
 
-def background_points(run: RunDir, max_points: int = 200_000) -> np.ndarray | None:
+def background_points(run: RunDir, max_points: int = 200_000, with_colours: bool = False) -> Any:
+    """The background mesh's vertices (every k-th, at most ``max_points``), or None without a mesh;
+    with ``with_colours``: (points, colours in [0, 1] or None), (None, None) without a mesh."""
     path = run / layout.MAP_BACKGROUND_MESH
     if not path.is_file():
-        return None
+        return (None, None) if with_colours else None
     import open3d as o3d
 
     mesh = o3d.io.read_triangle_mesh(str(path))
     pts = np.asarray(mesh.vertices)
+    cols = np.asarray(mesh.vertex_colors) if mesh.has_vertex_colors() else None
     if len(pts) > max_points:
-        pts = pts[:: len(pts) // max_points + 1]
-    return pts
+        step = len(pts) // max_points + 1
+        pts = pts[::step]
+        cols = None if cols is None else cols[::step]
+    return (pts, cols) if with_colours else pts
 
 
 def check_viewer_extras(formats: list[str]) -> None:
@@ -41,19 +46,21 @@ def check_viewer_extras(formats: list[str]) -> None:
 
 def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force: bool = False) -> StageOutcome:
     run = RunDir(run_path)
-    rec = run.require_stage("cluster")
     chosen = list(dict.fromkeys(formats or cfg.export.formats))
     unknown = [f for f in chosen if f not in fmt.FORMATS]
     if unknown:
         raise ConfigError(f"unknown export format(s) {', '.join(unknown)}; choose from {', '.join(fmt.FORMATS)}")
+    frames_only = set(chosen) <= set(fmt.FRAME_FORMATS)
+    rec = run.require_stage("ingest" if frames_only else "cluster")
     check_viewer_extras(chosen)
     outputs = [f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}" for f in chosen]
     needs_scene = bool(set(chosen) & set(fmt.VIEWER_FORMATS))
     viewer = [cfg.export.rrd_images_every, cfg.export.viewer_max_triangles] if needs_scene else []
-    fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, *viewer, rec.get("fingerprint"))
+    colmap = [cfg.export.colmap_every, cfg.export.colmap_images] if "colmap" in chosen else []
+    fingerprint = fingerprint_of("export", chosen, cfg.export.json_features, *viewer, *colmap, rec.get("fingerprint"))
 
     def body() -> dict[str, Any]:
-        graph = load_scene_graph(run.path)
+        graph = None if frames_only else load_scene_graph(run.path)
         written = {}
         extra: dict[str, Any] = {}
         scene = None
@@ -63,7 +70,13 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
             scene = build_scene(run.path, graph, cfg.export.rrd_images_every, cfg.export.viewer_max_triangles)
         for f in chosen:
             dest = run / f"{layout.EXPORT_DIR}/{fmt.FILENAMES[f]}"
-            if f == "render":
+            if f == "colmap":
+                from daaam_cli.export.colmap import write_colmap
+
+                pts, colours = background_points(run, with_colours=True)
+                extra["colmap"] = write_colmap(run.path, dest, cfg.export.colmap_every, cfg.export.colmap_images,
+                                               pts, colours)
+            elif f == "render":
                 from daaam_cli.export.render import write_render
 
                 write_render(scene, dest)
@@ -83,7 +96,8 @@ def run_export(run_path: Path, cfg: Any, formats: list[str] | None = None, force
             else:
                 fmt.WRITERS[f](graph, dest)
             written[f] = str(dest)
-        return {"files": written, "objects": len(graph.objects), "places": len(graph.places),
-                "regions": len(graph.regions), **extra}
+        counts = {} if graph is None else {"objects": len(graph.objects), "places": len(graph.places),
+                                           "regions": len(graph.regions)}
+        return {"files": written, **counts, **extra}
 
     return run.run_stage("export", fingerprint, outputs, body, force=force)

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from daaam_cli.core.config_fields import doc
+from daaam_cli.ingest.poses.config import PoseEstimateConfig
+
+POSE_MODES = ("auto", "given", "estimate")
 
 
 @dataclass
@@ -13,7 +16,7 @@ class IngestConfig:
 
     format: str = field(default="auto", metadata=doc(
         "Source format: auto, rosbag (ROS 1 .bag / ROS 2 bag folder or .db3/.mcap), mcap, "
-        "tum, 7scenes, replica, icl."))
+        "tum, 7scenes, replica, icl, colmap."))
     rgb_topic: str | None = field(default=None, metadata=doc("Colour image topic (auto-detected when unambiguous)."))
     depth_topic: str | None = field(default=None, metadata=doc("Depth image topic (auto-detected when unambiguous)."))
     camera_info_topic: str | None = field(default=None, metadata=doc("sensor_msgs/CameraInfo topic."))
@@ -34,3 +37,8 @@ class IngestConfig:
     max_frames: int | None = field(default=None, metadata=doc("Stop after this many frames (None: all)."))
     stride: int = field(default=1, metadata=doc("Keep every n-th synchronised frame."))
     row_group_frames: int = field(default=64, metadata=doc("Frames per Parquet row group (streaming granularity)."))
+    poses: str = field(default="auto", metadata=doc(
+        "Camera poses: given (from the recording: tf, pose topic, pose files), estimate (RGB-D odometry with "
+        "loop closure, ignoring any given), auto (given when the recording has them, else estimated)."))
+    estimate: PoseEstimateConfig = field(default_factory=PoseEstimateConfig, metadata=doc(
+        "Pose estimation (`ingest.poses: estimate`, or `auto` on a recording without poses)."))

@@ -30,18 +30,58 @@ class StampChecker:
         self.last_ns = frame.stamp_ns
 
 
+def _pose_mode(cfg: Any) -> str:
+    from daaam_cli.errors import ConfigError
+    from daaam_cli.ingest.config import POSE_MODES
+
+    mode = str(cfg.ingest.poses)
+    if mode not in POSE_MODES:
+        raise ConfigError(f"ingest.poses is '{mode}'; choose from {', '.join(POSE_MODES)}")
+    return mode
+
+
+class _Estimation:
+    """Per-frame step when poses are estimated: decodes each frame, tracks it, and stamps the
+    causal pose on it (None when tracking failed) for a live consumer."""
+
+    def __init__(self, cfg: Any, src: Path, realtime: bool):
+        self.cfg = cfg
+        self.src = src
+        self.realtime = realtime
+        self.estimator: Any = None
+
+    def __call__(self, frame: frames_artifact.EncodedFrame) -> None:
+        from daaam_cli.ingest.poses.estimator import PoseEstimator
+
+        intr = frame.intrinsics
+        if self.estimator is None:
+            import numpy as np
+
+            K = np.array([[intr.fx, 0.0, intr.cx], [0.0, intr.fy, intr.cy], [0.0, 0.0, 1.0]])
+            # Live consumers map with the causal poses, so the written poses must be those too.
+            self.estimator = PoseEstimator(self.cfg.ingest.estimate, K, intr.width, intr.height,
+                                           loop_closure=False if self.realtime else None, source=str(self.src))
+        rgb = frames_artifact.decode_rgb(frame.rgb_encoding, frame.rgb_bytes, intr.width, intr.height)
+        depth = frames_artifact.decode_depth(frame.depth_encoding, frame.depth_bytes, frame.depth_unit_m,
+                                             intr.width, intr.height)
+        frame.T_world_cam = self.estimator.add(rgb, depth)
+        frame.pose_ok = frame.T_world_cam is not None
+
+
 def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                on_frame: Callable[[frames_artifact.EncodedFrame, int], None] | None = None) -> StageOutcome:
     """Ingest ``src`` into the run directory ``out``.
 
     ``on_frame(frame, index)`` is called for every kept frame as it is written (the realtime
     runner feeds the map stage from it); with it the stage always runs (no up-to-date skip).
+    With estimated poses a frame whose tracking failed is written (flagged) but not passed on.
     """
     from daaam_cli.sources.registry import open_source
 
     src = Path(src)
     if not src.exists():
         raise InputError(f"input '{src}' does not exist")
+    _pose_mode(cfg)  # a bad ingest.poses fails before anything is read
     run = RunDir(out)
     section_hash = config_hash(cfg.ingest)
     source_fp = file_fingerprint(src)
@@ -51,6 +91,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
         source = open_source(src, cfg.ingest)
         check = StampChecker(src)
         info = source.info
+        estimate = _Estimation(cfg, src, realtime=on_frame is not None) if not info.has_poses else None
         extra = {
             "source": str(src.resolve()),
             "source_format": info.format,
@@ -64,15 +105,19 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
         kept = 0
         seen = 0
         size = None
-        with frames_artifact.FramesWriter(run / layout.FRAMES, section_hash, extra,
-                                          cfg.ingest.row_group_frames) as writer:
+        # Estimated poses are known only when all frames have been tracked (loop closure): the
+        # frames go to a staging file first and are rewritten with their poses.
+        target = run / (layout.FRAMES_UNPOSED if estimate is not None else layout.FRAMES)
+        with frames_artifact.FramesWriter(target, section_hash, extra, cfg.ingest.row_group_frames) as writer:
             for frame in source.frames():
                 check(frame)
                 seen += 1
                 if (seen - 1) % max(1, cfg.ingest.stride):
                     continue
+                if estimate is not None:
+                    estimate(frame)
                 writer.add(frame)
-                if on_frame is not None:
+                if on_frame is not None and frame.T_world_cam is not None:
                     on_frame(frame, kept)
                 kept += 1
                 size = (frame.intrinsics.width, frame.intrinsics.height)
@@ -87,15 +132,18 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                     f"({st.candidate_frames} candidates, {st.dropped_no_pair} without a colour/depth partner, "
                     f"{st.dropped_no_pose} without a pose within {cfg.ingest.pose_tolerance_s} s)"
                 )
-        duration_s = (last_ns - first_ns) / 1e9 if kept > 1 else 0.0
         st = source.stats
+        poses: dict[str, Any] = {"source": "given"}
+        if estimate is not None:
+            poses = _finish_estimate(run, estimate, info, extra, section_hash, st.notes)
+        duration_s = (last_ns - first_ns) / 1e9 if kept > 1 else 0.0
         summary = {
             "source": str(src),
             "format": info.format,
             "streams": info.streams,
             "world_frame": info.world_frame,
             "camera_frame": info.camera_frame,
-            "up_world": info.up_world,
+            "up_world": extra["up_world"],
             "platform": info.platform,
             "frames": kept,
             "first_stamp_ns": first_ns,
@@ -106,6 +154,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
             "dropped_no_pair": st.dropped_no_pair,
             "dropped_no_pose": st.dropped_no_pose,
             "dropped_other": st.dropped_other,
+            "poses": poses,
             "notes": st.notes,
         }
         write_json_atomic(run / layout.INGEST_SUMMARY, summary)
@@ -117,3 +166,28 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                             inputs={"source": source_fp})
     run.write_resolved_config(cfg_dict, config_hash(cfg))
     return outcome
+
+
+def _finish_estimate(run: RunDir, estimate: _Estimation, info: Any, extra: dict[str, Any], section_hash: str,
+                     notes: list[str]) -> dict[str, Any]:
+    """Loop closure and levelling over all tracked frames, then ``frames.parquet`` with the poses."""
+    import logging
+
+    import numpy as np
+
+    gravity = None if info.gravity_cam is None else np.asarray(info.gravity_cam, dtype=np.float64)
+    result = estimate.estimator.finish(gravity)
+    # The world is levelled (z up) unless told not to.
+    extra["up_world"] = [0.0, 0.0, 1.0] if result.up_from != "not levelled" else None
+    extra["world_frame"] = "estimated"
+    extra["poses"] = "estimated"
+    staging = run / layout.FRAMES_UNPOSED
+    frames_artifact.rewrite_poses(staging, run / layout.FRAMES, section_hash, extra, result.T_world_cam,
+                                  result.ok, result.confidence)
+    staging.unlink(missing_ok=True)
+    for a, b in result.lost_ranges:
+        text = (f"tracking lost for frames {a}–{b} ({b - a + 1} frames): they are flagged (pose_ok false) and "
+                "left out of the map")
+        notes.append(text)
+        logging.getLogger(__name__).warning(text)
+    return result.summary()

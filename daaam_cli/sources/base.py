@@ -37,6 +37,8 @@ class SourceInfo:
     camera_frame: str | None = None
     up_world: list[float] | None = None  # unit vector of "up" in the world frame, when known
     platform: str = "unknown"  # what carried the camera: "handheld" | "robot" | "unknown"
+    has_poses: bool = True  # False: frames come with T_world_cam None (ingest estimates them)
+    gravity_cam: list[float] | None = None  # gravity in the camera frame (an IMU's, when known), m/s²
 
 
 class Source(Protocol):
@@ -44,7 +46,7 @@ class Source(Protocol):
     stats: SourceStats
 
     def frames(self) -> Iterator[EncodedFrame]:
-        """Frames in increasing ``stamp_ns`` order."""
+        """Frames in increasing ``stamp_ns`` order (posed unless ``info.has_poses`` is False)."""
         ...
 
 

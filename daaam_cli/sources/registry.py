@@ -18,6 +18,7 @@ _REGISTRY: dict[str, str] = {
     "7scenes": "daaam_cli.sources.folders.seven_scenes:open_7scenes",
     "replica": "daaam_cli.sources.folders.replica:open_replica",
     "icl": "daaam_cli.sources.folders.icl:open_icl",
+    "colmap": "daaam_cli.sources.folders.colmap:open_colmap",
 }
 
 
@@ -59,7 +60,8 @@ def detect_format(path: Path) -> str:
         raise InputError(
             f"input folder '{path}' is not a known layout: expected a ROS 2 bag (metadata.yaml), TUM RGB-D "
             "(rgb.txt, depth.txt, groundtruth.txt), 7-Scenes/3DMatch (frame-NNNNNN.color.*/.depth.png/.pose.txt), "
-            "Replica/NICE-SLAM (results/ + traj.txt) or ICL-NUIM/Open3D (rgb/ or image/, depth/, trajectory .log)"
+            "Replica/NICE-SLAM (results/ + traj.txt), ICL-NUIM/Open3D (rgb/ or image/, depth/, trajectory .log) "
+            "or COLMAP (images/, depth/, sparse/0/)"
         )
     return found
 

@@ -58,12 +58,16 @@ def _is_icl(p: Path) -> bool:
 
 
 def detect_folder_format(path: Path) -> str | None:
-    """The dataset layout of folder ``path`` ('tum', '7scenes', 'replica', 'icl'), or None.
+    """The dataset layout of folder ``path`` ('colmap', 'tum', '7scenes', 'replica', 'icl'), or None.
 
     A folder that holds exactly one sequence of a layout (7-Scenes ``frames/``, 3DMatch
     ``seq-01/``, Replica ``office0/``) is detected as that layout too.
     """
     path = Path(path)
+    from daaam_cli.sources.folders.colmap import is_colmap
+
+    if is_colmap(path):
+        return "colmap"
     for name, test in (("tum", _is_tum), ("7scenes", _is_7scenes), ("replica", _is_replica), ("icl", _is_icl)):
         if test(path):
             return name

@@ -1,7 +1,8 @@
 """7-Scenes / 3DMatch folders (``7scenes``): ``frame-NNNNNN.color.{jpg,png}``,
 ``frame-NNNNNN.depth.png`` (mm), ``frame-NNNNNN.pose.txt`` (4x4 camera-to-world),
 ``camera-intrinsics.txt`` (3x3 K) and optionally ``gravity-direction.txt`` in the folder or its
-parent. No stamps: frame number / ``folder_rate_hz``.
+parent. No stamps: frame number / ``folder_rate_hz``. Without any pose file (or with
+``ingest.poses: estimate``) the frames come unposed and ingest estimates the poses.
 """
 
 from __future__ import annotations
@@ -66,32 +67,38 @@ def open_7scenes(path: Path, cfg: Any) -> FolderSource:
     calib = _Calib(*read_K_file(K_path))
     unit = _folder_unit(cfg, MM_DEPTH_UNIT_M)
     period_ns = _rate_ns(cfg)
+    mode = getattr(cfg, "poses", "given")
+    posed = mode == "given" or (mode == "auto" and any("pose" in have for have in files.values()))
     entries: list[_Entry] = []
     for number in sorted(files):
         have = files[number]
         if "color" not in have or "depth" not in have:
             stats.dropped_no_pair += 1
             continue
-        if "pose" not in have:
+        if posed and "pose" not in have:
             raise InputError(f"pose file '{folder / f'frame-{number:06d}.pose.txt'}' is missing "
-                             f"(colour image '{have['color']}' has no pose)")
-        pose_path = folder / have["pose"]
+                             f"(colour image '{have['color']}' has no pose); pass --poses estimate to estimate "
+                             "all poses instead")
+        pose_path = folder / have["pose"] if posed else None
         entries.append(_Entry(int(round(number * period_ns)), folder / have["color"], folder / have["depth"],
-                              (lambda p=pose_path: read_matrix4_file(p))))
+                              (lambda p=pose_path: None if p is None else read_matrix4_file(p))))
     if not entries:
         raise InputError(f"7-Scenes/3DMatch folder '{folder}': no frame has both a colour and a depth image")
     stats.notes.append(_synth_note(1e9 / period_ns))
     g_path = _find_near(folder, (SEVEN_SCENES_GRAVITY,))
     up = read_gravity(g_path) if g_path is not None else None
-    if up is None:
+    if up is None and posed:
         stats.notes.append(f"no {SEVEN_SCENES_GRAVITY}: the world's up direction is unknown")
     intr = _intrinsics(calib, entries[0].rgb, _rel(K_path, root))
     colour_ext = entries[0].rgb.name.split(".", 1)[1]
     streams = {
         "rgb": _rel(folder / f"frame-*.{colour_ext}", root), "depth": _rel(folder / "frame-*.depth.png", root),
-        "poses": _rel(folder / "frame-*.pose.txt", root), "intrinsics": _rel(K_path, root),
+        "intrinsics": _rel(K_path, root),
     }
+    if posed:
+        streams["poses"] = _rel(folder / "frame-*.pose.txt", root)
     if g_path is not None:
         streams["gravity"] = _rel(g_path, root)
-    info = SourceInfo(path=root, format="7scenes", streams=streams, up_world=up, platform="handheld")
+    info = SourceInfo(path=root, format="7scenes", streams=streams, up_world=up if posed else None,
+                      platform="handheld", has_poses=posed)
     return FolderSource(info, stats, entries, intr, unit)

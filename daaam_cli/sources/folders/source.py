@@ -26,7 +26,7 @@ class _Entry:
     stamp_ns: int
     rgb: Path
     depth: Path
-    pose: Callable[[], np.ndarray]
+    pose: Callable[[], np.ndarray | None]  # None: unposed (ingest estimates poses)
     rgb_stamp_ns: int | None = None
     depth_stamp_ns: int | None = None
 

@@ -19,6 +19,7 @@ from daaam_cli.core.types import CameraIntrinsics
 from daaam_cli.errors import InputError
 from daaam_cli.sources.base import SourceInfo, SourceStats
 from daaam_cli.sources.rosbag.bag import _Bag
+from daaam_cli.sources.rosbag.imu import imu_gravity
 from daaam_cli.sources.rosbag.messages import (
     _NS,
     CAMERA_INFO,
@@ -68,7 +69,9 @@ class RosbagSource:
             self.tree = read_transforms_from(bag, topics, cfg.pose_topic, self.camera_frame)
             self._infos = self._read_camera_info(bag, topics)
             self.stats.notes.extend(self.tree.notes)
-            self.world_frame = self._choose_world(topics)
+            self.world_frame = self._choose_world_or_estimate(topics)
+            gravity = (imu_gravity(bag, topics, self.camera_frame, self.tree, self.stats.notes)
+                       if self.world_frame is None else None)
         except BaseException:
             self.close()
             raise
@@ -78,18 +81,23 @@ class RosbagSource:
         tf_topics = [t.topic for t in topics.of_type(TF_MESSAGE)]
         if tf_topics:
             streams["tf"] = ", ".join(sorted(tf_topics))
-        pose_sources = [x for x in self.tree.chain_sources(self.world_frame, self.camera_frame)
-                         if x not in tf_topics]
-        if pose_sources:
-            streams["pose"] = ", ".join(pose_sources)
-        self.stats.notes.append(
-            f"camera pose chain: {' → '.join(self.tree.chain_frames(self.world_frame, self.camera_frame))}")
         up = None
-        if _is_rep103_world(self.world_frame, self.camera_frame):
-            up = [0.0, 0.0, 1.0]
-        else:
-            self.stats.notes.append(f"world frame '{self.world_frame}' is an optical/camera frame: up unknown")
-        self.info = SourceInfo(self.path, format_name, streams, self.world_frame, self.camera_frame, up)
+        if self.world_frame is not None:
+            pose_sources = [x for x in self.tree.chain_sources(self.world_frame, self.camera_frame)
+                            if x not in tf_topics]
+            if pose_sources:
+                streams["pose"] = ", ".join(pose_sources)
+            self.stats.notes.append(
+                f"camera pose chain: {' → '.join(self.tree.chain_frames(self.world_frame, self.camera_frame))}")
+            if _is_rep103_world(self.world_frame, self.camera_frame):
+                up = [0.0, 0.0, 1.0]
+            else:
+                self.stats.notes.append(f"world frame '{self.world_frame}' is an optical/camera frame: up unknown")
+        if gravity is not None:
+            streams["imu"] = gravity[1]
+        self.info = SourceInfo(self.path, format_name, streams, self.world_frame, self.camera_frame, up,
+                               has_poses=self.world_frame is not None,
+                               gravity_cam=None if gravity is None else gravity[0])
 
     def close(self) -> None:
         """Close the reader kept open after pass 1 (``frames()`` closes it when done)."""
@@ -181,6 +189,24 @@ class RosbagSource:
         raise InputError(f"'{self.path}': CameraInfo topic '{self.info_topic}' has no message with a valid K "
                          "or P matrix")
 
+    def _choose_world_or_estimate(self, topics: _Topics) -> str | None:
+        """The world frame of the camera's poses, or None when they are to be estimated:
+        ``ingest.poses: estimate``, or ``auto`` with no transform chain that moves the camera."""
+        mode = getattr(self.cfg, "poses", "given")
+        if mode == "estimate":
+            return None
+        tree, cam = self.tree, self.camera_frame
+        if mode == "auto" and not self.cfg.world_frame and not self.cfg.pose_topic:
+            root = tree.root_of(cam) if cam in tree else cam
+            if root == cam:
+                self.stats.notes.append(f"no transform gives the camera frame '{cam}' a pose: estimating poses")
+                return None
+            if tree.is_static_chain(root, cam):
+                self.stats.notes.append(f"the only transforms of '{cam}' are static ({root} → {cam}): "
+                                        "estimating poses")
+                return None
+        return self._choose_world(topics)
+
     def _choose_world(self, topics: _Topics) -> str:
         tree, cam = self.tree, self.camera_frame
         if cam not in tree:
@@ -261,10 +287,12 @@ class RosbagSource:
                 self._unpaired_depth += 1
                 continue
             (rgb_stamp, (rgb_enc, rgb_bytes, rgb_size)), (depth_stamp, (d_enc, d_unit, d_bytes, d_size)) = a, b
-            T = self.tree.lookup(self.world_frame, self.camera_frame, rgb_stamp, tol_pose)
-            if T is None:
-                self.stats.dropped_no_pose += 1
-                continue
+            T = None
+            if self.world_frame is not None:
+                T = self.tree.lookup(self.world_frame, self.camera_frame, rgb_stamp, tol_pose)
+                if T is None:
+                    self.stats.dropped_no_pose += 1
+                    continue
             if self._first_size is None:
                 self._first_size = self._check_sizes(rgb_enc, rgb_bytes, rgb_size, d_enc, d_bytes, d_size)
             intr = self._infos.at(rgb_stamp)

@@ -1,0 +1,1 @@
+"""Pose estimation for recordings without camera poses (``ingest.poses: auto | given | estimate``)."""

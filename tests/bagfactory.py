@@ -38,6 +38,7 @@ DEPTH_TOPIC = "/camera/aligned_depth_to_color/image_raw"
 DEPTH_COMPRESSED_TOPIC = "/camera/aligned_depth_to_color/image_raw/compressedDepth"
 INFO_TOPIC = "/camera/color/camera_info"
 INSTANCE_TOPIC = "/camera/instance/image_raw"
+IMU_TOPIC = "/camera/imu"
 
 TF_MESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms\n"
 
@@ -118,6 +119,7 @@ class BagSpec:
     tf_static_stamp_zero: bool = True
     pose_until: int | None = None  # write pose samples only for frames before this index
     second_rgb_topic: str | None = None  # also publish the colour images here (ambiguous auto-detection)
+    imu: bool = False  # an accelerometer in the camera frame reading the reaction to true gravity
 
 
 @dataclass
@@ -194,6 +196,13 @@ class _Msgs:
     def compressed(self, stamp_ns: int, frame_id: str, fmt: str, data: bytes) -> object:
         return self.make("sensor_msgs/msg/CompressedImage", header=self.header(stamp_ns, frame_id), format=fmt,
                          data=np.frombuffer(data, np.uint8))
+
+    def imu(self, stamp_ns: int, frame_id: str, acceleration: np.ndarray) -> object:
+        v3 = "geometry_msgs/msg/Vector3"
+        return self.make("sensor_msgs/msg/Imu", header=self.header(stamp_ns, frame_id),
+                         orientation=self._quat(np.eye(3)), orientation_covariance=np.full(9, -1.0),
+                         angular_velocity=self._vec(v3, np.zeros(3)), angular_velocity_covariance=np.zeros(9),
+                         linear_acceleration=self._vec(v3, acceleration), linear_acceleration_covariance=np.zeros(9))
 
     def camera_info(self, stamp_ns: int, frame_id: str, K: np.ndarray, w: int, h: int) -> object:
         P = np.zeros((3, 4))
@@ -327,6 +336,9 @@ def write_bag(path: Path, frames: SceneFrames, spec: BagSpec | None = None) -> W
                 bw.write("/camera_pose", "geometry_msgs/msg/PoseStamped", recv,
                          m.make("geometry_msgs/msg/PoseStamped", header=m.header(stamp, ODOM),
                                 pose=m.pose(frames.T_scene_cam[i])))
+            if spec.imu:
+                g_cam = frames.T_scene_cam[i][:3, :3].T @ (-frames.up_scene)
+                bw.write(IMU_TOPIC, "sensor_msgs/msg/Imu", recv, m.imu(stamp, CAMERA, -9.81 * g_cam))
             if spec.camera_info:
                 bw.write(INFO_TOPIC, "sensor_msgs/msg/CameraInfo", recv,
                          m.camera_info(stamp, CAMERA, frames.K, w, h))

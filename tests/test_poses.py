@@ -140,19 +140,24 @@ def test_tracking_real_frames_against_ground_truth() -> None:
 def test_a_bag_without_tf_ingests_with_estimated_poses(daaam, tmp_path: Path) -> None:  # noqa: ANN001
     shared_data(SEVEN)
     scene = bf.load_7scenes(45)
-    bag = bf.write_bag(tmp_path / "rec.bag", scene, bf.BagSpec(pose="none"))
+    bag = bf.write_bag(tmp_path / "rec.bag", scene, bf.BagSpec(pose="none", imu=True))
     run = tmp_path / "run"
     rc, out, err = daaam("ingest", bag.path, "--out", run, *FAST)
     assert rc == 0, err
     assert "poses" in out and "estimated (RGB-D odometry, 0 loop closures)" in " ".join(out.split())
     summary = json.loads((run / layout.INGEST_SUMMARY).read_text())
     assert summary["poses"]["source"] == "estimated" and summary["poses"]["frames_flagged"] == 0
-    assert summary["up_world"] == [0.0, 0.0, 1.0]
+    assert summary["up_world"] == [0.0, 0.0, 1.0] and summary["poses"]["up_from"] == "IMU gravity"
+    assert summary["streams"]["imu"] == bf.IMU_TOPIC
     run_json = json.loads((run / "run.json").read_text())
     assert run_json["stages"]["ingest"]["result"]["poses"]["method"].startswith("RGB-D odometry")
     stamps, T = read_poses(run / layout.FRAMES)
     assert len(T) == 45 and np.isfinite(T).all()
     assert ate_rmse(T, bag.T_world_cam) < 0.03
+    # Levelled by the IMU: true gravity, seen from each camera, points down −z in the estimated world.
+    for k in (0, 44):
+        g_cam = scene.T_scene_cam[k][:3, :3].T @ (-scene.up_scene)
+        assert (T[k][:3, :3] @ g_cam)[2] < -0.995
     assert not (run / layout.FRAMES_UNPOSED).exists()
     # --poses given refuses the same bag, naming what is missing.
     rc, _, err = daaam("ingest", bag.path, "--out", tmp_path / "run2", "--poses", "given")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -58,9 +59,12 @@ class _Estimation:
             import numpy as np
 
             K = np.array([[intr.fx, 0.0, intr.cx], [0.0, intr.fy, intr.cy], [0.0, 0.0, 1.0]])
-            # Live consumers map with the causal poses, so the written poses must be those too.
-            self.estimator = PoseEstimator(self.cfg.ingest.estimate, K, intr.width, intr.height,
-                                           loop_closure=False if self.realtime else None, source=str(self.src))
+            cfg = self.cfg.ingest.estimate
+            if self.realtime:
+                # Live consumers map with the causal poses, so the written poses must be those too:
+                # no loop closure, no levelling afterwards (the map stage finds "up" itself).
+                cfg = dataclasses.replace(cfg, loop_closure=False, up_from_floor=False)
+            self.estimator = PoseEstimator(cfg, K, intr.width, intr.height, source=str(self.src))
         rgb = frames_artifact.decode_rgb(frame.rgb_encoding, frame.rgb_bytes, intr.width, intr.height)
         depth = frames_artifact.decode_depth(frame.depth_encoding, frame.depth_bytes, frame.depth_unit_m,
                                              intr.width, intr.height)

@@ -183,6 +183,19 @@ def test_lost_tracking_is_flagged_and_left_out(daaam, tmp_path: Path) -> None:  
     assert ate_rmse(est, gt_poses([indices[k] for k in ok])) < 0.04
 
 
+def test_a_track_that_never_rejoins_is_flagged(daaam, tmp_path: Path) -> None:  # noqa: ANN001
+    # 25 kitchen frames, then 16 from elsewhere: after 5 failed frames the model restarts there,
+    # but no loop closure joins that new track to the first, so its poses mean nothing here.
+    indices = list(range(25)) + list(range(500, 516))
+    src = pose_less_copy(tmp_path / "kitchen", indices)
+    run = tmp_path / "run"
+    rc, _, err = daaam("ingest", src, "--out", run, *FAST, "--set", "ingest.estimate.max_lost_frames=5")
+    assert rc == 0, err
+    poses = json.loads((run / layout.INGEST_SUMMARY).read_text())["poses"]
+    assert poses["flagged_ranges"] == [[25, 40]] and poses["model_restarts"] == 1, poses
+    assert [f.index for f in iter_frames(run / layout.FRAMES, with_images=False)] == list(range(25))
+
+
 def test_recordings_without_depth_are_refused(daaam, tmp_path: Path) -> None:  # noqa: ANN001
     src = pose_less_copy(tmp_path / "flat", list(range(30)), zero_depth=set(range(3, 30)))
     rc, _, err = daaam("ingest", src, "--out", tmp_path / "run")

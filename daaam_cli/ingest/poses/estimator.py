@@ -65,6 +65,7 @@ class PoseEstimator:
         self.loop_closure = cfg.loop_closure if loop_closure is None else loop_closure
         self.tracker = FrameToModelTracker(cfg, K, width, height)
         self._frame_T: dict[int, np.ndarray] = {}
+        self._frame_segment: dict[int, int] = {}
         self._fitness: list[float] = []
         self._keyframes: list[loops.Keyframe] = []
         self._kf_lost_before: list[bool] = []
@@ -103,16 +104,16 @@ class PoseEstimator:
         T = result.T_world_cam
         self._frame_T[i] = T
         self._since_kf += 1
-        lost = self._lost_since_kf and bool(self._keyframes)
-        if lost:
-            self._segment += 1 if result.restarted else 0
-        if (not self._keyframes or lost or result.restarted
+        if result.new_segment:
+            self._segment += 1
+        self._frame_segment[i] = self._segment
+        if (not self._keyframes or self._lost_since_kf or result.restarted
                 or loops.is_new_keyframe(self.cfg, self._keyframes[-1].T_odom, T, self._since_kf)):
-            self._add_keyframe(i, T, rgb, depth_m, lost)
+            self._add_keyframe(i, T, rgb, depth_m, result.new_segment)
         self._seconds += time.perf_counter() - t0
         return T
 
-    def _add_keyframe(self, i: int, T: np.ndarray, rgb: np.ndarray, depth_m: np.ndarray, lost: bool) -> None:
+    def _add_keyframe(self, i: int, T: np.ndarray, rgb: np.ndarray, depth_m: np.ndarray, new_segment: bool) -> None:
         cfg = self.cfg
         import cv2
 
@@ -134,9 +135,30 @@ class PoseEstimator:
                 self._loops.append(lc)
                 break
         self._keyframes.append(kf)
-        self._kf_lost_before.append(lost)
+        self._kf_lost_before.append(new_segment)
         self._lost_since_kf = False
         self._since_kf = 0
+
+    def _detached_segments(self) -> set[int]:
+        """Tracking segments (split where tracking was lost long enough for the model to restart)
+        that no loop closure joins to the one with the most frames: their poses are in a frame of
+        their own, so they are flagged rather than mapped into the wrong place."""
+        parent = list(range(self._segment + 1))
+
+        def root(a: int) -> int:
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+
+        for lc in self._loops:
+            a, b = root(self._keyframes[lc.a].segment), root(self._keyframes[lc.b].segment)
+            parent[max(a, b)] = min(a, b)
+        size: dict[int, int] = {}
+        for seg in self._frame_segment.values():
+            size[root(seg)] = size.get(root(seg), 0) + 1
+        main = max(size, key=lambda r: (size[r], -r))
+        return {s for s in range(self._segment + 1) if root(s) != main}
 
     def finish(self, gravity_cam: np.ndarray | None = None) -> EstimatedPoses:
         """The loop-closed, levelled trajectory of all frames added."""
@@ -147,6 +169,9 @@ class PoseEstimator:
         if self._no_depth > 0.5 * n:
             raise InputError(f"'{self.source}': poses cannot be estimated without depth: {self._no_depth} of {n} "
                              f"frames have less than {self.cfg.min_valid_depth:.0%} valid depth pixels")
+        # Without loop closure (the realtime mode) nothing could join segments, and the frames were
+        # mapped live with their causal poses: they stay.
+        detached = self._detached_segments() if self.loop_closure else set()
         kf_T = [k.T_odom for k in self._keyframes]
         kf_opt = graph.optimise(kf_T, self._kf_lost_before, self._loops) if self.loop_closure else kf_T
         frame_T = graph.propagate(self._frame_T, [k.frame for k in self._keyframes], kf_T, kf_opt)
@@ -159,6 +184,8 @@ class PoseEstimator:
         poses = np.full((n, 4, 4), np.nan)
         ok = np.zeros(n, bool)
         for i, T in frame_T.items():
+            if self._frame_segment[i] in detached:
+                continue
             poses[i] = T_level @ T
             ok[i] = True
         self._seconds += time.perf_counter() - t0

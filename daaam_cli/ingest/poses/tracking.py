@@ -24,6 +24,7 @@ class TrackResult:
     T_world_cam: np.ndarray | None  # None: tracking failed for this frame
     fitness: float  # share of pixels with a model correspondence (1.0 for the first frame of a model)
     restarted: bool = False  # the local model restarted at this frame
+    new_segment: bool = False  # … after tracking was lost: this frame's pose is the last good one's
 
 
 def scaled_intrinsics(K: np.ndarray, scale: float) -> np.ndarray:
@@ -110,15 +111,16 @@ class FrameToModelTracker:
     def track(self, rgb: np.ndarray, depth_m: np.ndarray) -> TrackResult:
         """Pose of this frame (float32 depth in metres, 0 = invalid)."""
         cfg = self.cfg
-        restarted = False
-        if self._model is None or self._lost >= cfg.max_lost_frames or self._nearly_full():
+        if self._model is None or self._lost >= cfg.max_lost_frames:
+            # The first frame, or lost for long: a new model, and a new segment whose frames are
+            # placed relative to the last good pose (the motion while lost is unknown).
+            first = self._model is None
             self._restart()
             self._lost = 0
-            restarted = True
-        self._set_input(rgb, depth_m)
-        if self._frames_in_model == 0:
+            self._set_input(rgb, depth_m)
             self._integrate()
-            return TrackResult(self.T_world_cam.copy(), 1.0, restarted)
+            return TrackResult(self.T_world_cam.copy(), 1.0, restarted=True, new_segment=not first)
+        self._set_input(rgb, depth_m)
         try:
             res = self._model.track_frame_to_model(self._input, self._raycast, _DEPTH_SCALE, cfg.depth_max_m,
                                                    cfg.depth_diff_m)
@@ -132,8 +134,12 @@ class FrameToModelTracker:
             return self._failed(fitness)
         self.T_world_cam = T
         self._lost = 0
+        restarted = self._nearly_full()
+        if restarted:  # tracked against the full model; the new one starts from this frame's pose
+            self._restart()
+            self._set_input(rgb, depth_m)
         self._since_update += 1
-        if self._since_update >= cfg.model_update_every:
+        if restarted or self._since_update >= cfg.model_update_every:
             self._integrate()
             self._since_update = 0
         return TrackResult(self.T_world_cam.copy(), fitness, restarted)

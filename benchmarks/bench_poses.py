@@ -36,6 +36,7 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 DATA = HERE.parent.parent / "shared" / "data" / "7scenes_redkitchen_tsdf"
+os.environ.setdefault("DAAAM_MODEL_DIR", str(HERE.parent.parent / "shared" / "models"))  # as `make` sets it
 PRESETS = HERE.parent / "daaam_cli" / "configs"
 
 
@@ -180,6 +181,7 @@ def main() -> None:
     results: dict = {"frames": n, "ingest_given_ms_per_frame": ingest_given_ms(n)}
     variants = [("tracking only", PoseEstimateConfig(), False), ("+ loop closure (default)", PoseEstimateConfig(), True)]
     if not args.skip_presets:
+        variants += [("default, all cores (threads 0)", PoseEstimateConfig(threads=0), True)]
         variants += [("speed preset", preset("poses_fast.yaml"), True),
                      ("accuracy preset", preset("poses_accurate.yaml"), True)]
     print(f"7-Scenes kitchen, {n} frames, one thread; ingest with the recorded poses: "

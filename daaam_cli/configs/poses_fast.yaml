@@ -1,8 +1,12 @@
 # Preset for estimating poses fast (recordings without poses; see `ingest.poses`):
 #   daaam run SRC --out RUN --config configs/poses_fast.yaml
-# Tracks at a quarter of the image size against a 3 cm model: about 3× faster than the default,
-# with roughly twice its drift (benchmarks/bench_poses.py).
+# Tracks at a quarter of the image size against a 3 cm model, re-rendered after every frame (at
+# this size a model rendered every other frame loses the camera), on all cores. On the 7-Scenes
+# kitchen about 1.4× faster than the default on one core, with about twice its error
+# (benchmarks/bench_poses.py).
 ingest:
   estimate:
     resolution_scale: 0.25
     voxel_size_m: 0.03
+    model_update_every: 1
+    threads: 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +48,18 @@ class EstimatedPoses:
         }
 
 
+def threads_for(requested: int) -> Any:
+    """A context factory that lets OpenMP (open3d's kernels) use ``requested`` threads (0: the
+    machine's cores, at most 4) inside it; the CLI runs everything else with one."""
+    import os
+
+    from threadpoolctl import ThreadpoolController
+
+    n = requested if requested > 0 else min(4, len(os.sched_getaffinity(0)))
+    controller = ThreadpoolController()
+    return lambda: controller.limit(limits=n, user_api="openmp")
+
+
 def _ranges(bad: np.ndarray) -> list[tuple[int, int]]:
     out: list[tuple[int, int]] = []
     for i in np.flatnonzero(bad):
@@ -75,13 +88,18 @@ class PoseEstimator:
         self._since_kf = 0
         self._no_depth = 0
         self._seconds = 0.0
+        self._threads = threads_for(cfg.threads)
+
+    def add(self, rgb: np.ndarray, depth_m: np.ndarray) -> np.ndarray | None:
+        """Track one frame; its causal pose (before loop closure), or None when tracking failed."""
+        with self._threads():
+            return self._add(rgb, depth_m)
 
     @property
     def count(self) -> int:
         return len(self._fitness)
 
-    def add(self, rgb: np.ndarray, depth_m: np.ndarray) -> np.ndarray | None:
-        """Track one frame; its causal pose (before loop closure), or None when tracking failed."""
+    def _add(self, rgb: np.ndarray, depth_m: np.ndarray) -> np.ndarray | None:
         t0 = time.perf_counter()
         i = self.count
         valid = float(np.count_nonzero(depth_m > 0)) / max(depth_m.size, 1)
@@ -162,6 +180,10 @@ class PoseEstimator:
 
     def finish(self, gravity_cam: np.ndarray | None = None) -> EstimatedPoses:
         """The loop-closed, levelled trajectory of all frames added."""
+        with self._threads():
+            return self._finish(gravity_cam)
+
+    def _finish(self, gravity_cam: np.ndarray | None) -> EstimatedPoses:
         t0 = time.perf_counter()
         n = self.count
         if not self._frame_T:

@@ -71,6 +71,12 @@ def _ranges(bad: np.ndarray) -> list[tuple[int, int]]:
 
 
 class PoseEstimator:
+    """Feed frames with :meth:`add` (colour, depth in metres), then :meth:`finish` once.
+
+    ``loop_closure`` overrides the config's; without it the trajectory is the tracker's own.
+    ``source`` names the recording in errors.
+    """
+
     def __init__(self, cfg: PoseEstimateConfig, K: np.ndarray, width: int, height: int,
                  loop_closure: bool | None = None, source: str = "the recording"):
         self.cfg = cfg
@@ -132,9 +138,9 @@ class PoseEstimator:
         return T
 
     def _add_keyframe(self, i: int, T: np.ndarray, rgb: np.ndarray, depth_m: np.ndarray, new_segment: bool) -> None:
-        cfg = self.cfg
         import cv2
 
+        cfg = self.cfg
         rgb_s, depth_s = resize_rgbd(rgb, depth_m, cfg.resolution_scale)
         kf = loops.Keyframe(i, T, loops.keyframe_cloud(depth_s, self.tracker.K, cfg.depth_max_m),
                             loops.descriptor(rgb_s), self._segment, cv2.cvtColor(rgb_s, cv2.COLOR_RGB2GRAY),

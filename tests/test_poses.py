@@ -267,3 +267,11 @@ def test_pose_modes_on_a_posed_folder(daaam, tmp_path: Path, mode: str) -> None:
         assert np.allclose(T[0][:3, 3], 0.0)  # the estimated world starts at the first camera
     rc, _, err = daaam("ingest", src, "--out", tmp_path / "bad", "--poses", "guess")
     assert rc == 2 and "ingest.poses is 'guess'; choose from auto, given, estimate" in err
+
+
+def test_the_pipeline_line_says_the_poses_were_estimated() -> None:
+    from daaam_cli.cli.summaries import _estimated_poses
+
+    given = _estimated_poses({"poses": {"source": "given"}})
+    estimated = _estimated_poses({"poses": {"source": "estimated", "loop_closures": 3, "frames_flagged": 2}})
+    assert given == "" and estimated == "; poses: estimated (RGB-D odometry, 3 loop closures), 2 frames flagged"

@@ -208,6 +208,8 @@ def run(
     out: Annotated[Path, typer.Option("--out", "-o", help="Run directory.")],
     segmenter: Annotated[Optional[str], typer.Option("--segmenter", help="geometric, oracle or fastsam.")] = None,
     describer: Annotated[Optional[str], typer.Option("--describer", help="attributes, dam, hf or openai.")] = None,
+    poses: Annotated[Optional[str], typer.Option(
+        "--poses", help="given | estimate | auto (default: estimate only when the recording has no poses).")] = None,
     *,
     opts: GlobalOptions,
 ) -> None:
@@ -220,6 +222,8 @@ def run(
         cfg.map.segmenter.name = segmenter
     if describer is not None:
         cfg.describe.describer.backend = describer
+    if poses is not None:
+        cfg.ingest.poses = poses
     with PipelineProgress(Path(out)) as progress:
         run_pipeline(Path(src), Path(out), cfg, force=opts.force, on_stage=progress.update)
 

@@ -137,6 +137,14 @@ def print_stage_result(stage: str, outcome: StageOutcome, run: Path) -> None:
     _close_table(table, outcome)
 
 
+def _estimated_poses(ingest: dict[str, Any]) -> str:
+    poses = ingest.get("poses") or {}
+    if poses.get("source") != "estimated":
+        return ""
+    flagged = f", {poses['frames_flagged']} frames flagged" if poses.get("frames_flagged") else ""
+    return f"; poses: estimated (RGB-D odometry, {poses.get('loop_closures')} loop closures){flagged}"
+
+
 class PipelineProgress:
     """Per-stage progress of `daaam run`: a spinner while a stage runs, a line when it ends."""
 
@@ -161,7 +169,8 @@ class PipelineProgress:
         assert outcome is not None
         r = outcome.result
         detail = {
-            "ingest": lambda: f"{r.get('frames')} frames, {r.get('duration_s')} s at {r.get('rate_hz')} Hz",
+            "ingest": lambda: f"{r.get('frames')} frames, {r.get('duration_s')} s at {r.get('rate_hz')} Hz"
+                              + _estimated_poses(r),
             "map": lambda: f"{r.get('fragments')} fragments, {r.get('places')} places, {r.get('background_triangles')} "
                            "background triangles",
             "describe": lambda: f"{r.get('descriptions')} descriptions of {r.get('fragments_described')} fragments in "

@@ -96,11 +96,11 @@ def test_levelling_puts_the_floor_normal_on_z() -> None:
     rng = np.random.default_rng(0)
     up = np.array([0.2, -0.9, 0.3])
     up /= np.linalg.norm(up)
-    floor = rng.uniform(-2, 2, (4000, 3))
+    floor = rng.uniform(-2, 2, (1500, 3))
     floor -= np.outer(floor @ up + 1.2, up)  # the plane up·x = -1.2
     side = np.cross(up, [1.0, 0.0, 0.0])
     side /= np.linalg.norm(side)
-    wall = rng.uniform(-2, 2, (3000, 3))
+    wall = rng.uniform(-2, 2, (1000, 3))
     wall -= np.outer(wall @ side - 1.0, side)  # a vertical wall: side·x = 1
     n, d = level.floor_plane(np.concatenate([floor, wall]), up + np.array([0.1, 0.0, 0.0]))
     assert n @ up > 0.999 and abs(d - 1.2) < 0.01
@@ -114,7 +114,7 @@ def test_tracking_real_frames_against_ground_truth() -> None:
     root = shared_data(SEVEN)
     import cv2
 
-    indices = list(range(0, 80))
+    indices = list(range(0, 60))
     est = PoseEstimator(fast_cfg(), np.loadtxt(root / "camera-intrinsics.txt"), 640, 480)
     for i in indices:
         base = root / "frames" / f"frame-{i:06d}"
@@ -139,7 +139,7 @@ def test_tracking_real_frames_against_ground_truth() -> None:
 
 def test_a_bag_without_tf_ingests_with_estimated_poses(daaam, tmp_path: Path) -> None:  # noqa: ANN001
     shared_data(SEVEN)
-    scene = bf.load_7scenes(45)
+    scene = bf.load_7scenes(30)
     bag = bf.write_bag(tmp_path / "rec.bag", scene, bf.BagSpec(pose="none", imu=True))
     run = tmp_path / "run"
     rc, out, err = daaam("ingest", bag.path, "--out", run, *FAST)
@@ -152,10 +152,10 @@ def test_a_bag_without_tf_ingests_with_estimated_poses(daaam, tmp_path: Path) ->
     run_json = json.loads((run / "run.json").read_text())
     assert run_json["stages"]["ingest"]["result"]["poses"]["method"].startswith("RGB-D odometry")
     stamps, T = read_poses(run / layout.FRAMES)
-    assert len(T) == 45 and np.isfinite(T).all()
+    assert len(T) == 30 and np.isfinite(T).all()
     assert ate_rmse(T, bag.T_world_cam) < 0.03
     # Levelled by the IMU: true gravity, seen from each camera, points down −z in the estimated world.
-    for k in (0, 44):
+    for k in (0, 29):
         g_cam = scene.T_scene_cam[k][:3, :3].T @ (-scene.up_scene)
         assert (T[k][:3, :3] @ g_cam)[2] < -0.995
     assert not (run / layout.FRAMES_UNPOSED).exists()

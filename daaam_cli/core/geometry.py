@@ -106,3 +106,27 @@ def box_corners(lo_xyz: np.ndarray, hi_xyz: np.ndarray) -> np.ndarray:
     lo, hi = np.asarray(lo_xyz, np.float64), np.asarray(hi_xyz, np.float64)
     bits = (np.arange(8)[:, None] >> np.array([2, 1, 0])[None, :]) & 1
     return np.where(bits == 1, hi[None, :], lo[None, :])
+
+
+def align_to_up(up_world: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation R with R @ up_world = +z."""
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(up, z)
+    s = np.linalg.norm(v)
+    c = float(up @ z)
+    if s < 1e-9:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx * ((1 - c) / s**2)
+
+
+def camera_up_world(T_world_cams: np.ndarray) -> np.ndarray:
+    """Mean up vector of the cameras: −mean of their y axes in the world (OpenCV y is down)."""
+    T = np.asarray(T_world_cams, dtype=np.float64).reshape(-1, 4, 4)
+    up = -T[:, :3, 1].mean(axis=0)
+    n = float(np.linalg.norm(up))
+    if not np.isfinite(n) or n < 1e-9:
+        raise ValueError(f"cannot normalise vector {up.tolist()}")
+    return up / n

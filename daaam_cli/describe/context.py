@@ -10,19 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def align_to_up(up_world: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation R with R @ up_world = +z."""
-    up = np.asarray(up_world, dtype=np.float64)
-    up = up / np.linalg.norm(up)
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(up, z)
-    s = np.linalg.norm(v)
-    c = float(up @ z)
-    if s < 1e-9:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx * ((1 - c) / s**2)
+from daaam_cli.core.geometry import align_to_up  # noqa: F401 - the describer's callers import it here
 
 
 @dataclass

@@ -9,31 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from daaam_cli.core.geometry import align_to_up, camera_up_world
+
 _MAX_TILT_DEG = 35.0  # the floor's normal lies within this of the cameras' mean "up"
 _MIN_FLOOR_SHARE = 0.03  # of all keyframe points
 _PLANE_DIST_M = 0.03
-
-
-def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if np.linalg.norm(v) < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        axis /= np.linalg.norm(axis)
-        return 2 * np.outer(axis, axis) - np.eye(3)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx * (1 / (1 + c))
-
-
-def camera_up(T_world_cam: list[np.ndarray]) -> np.ndarray:
-    """The mean of the cameras' "up" (−y of an optical frame) in the world: a rough gravity prior."""
-    up = -np.mean([T[:3, 1] for T in T_world_cam], axis=0)
-    return up / max(np.linalg.norm(up), 1e-12)
 
 
 def floor_plane(points_world: np.ndarray, up_prior: np.ndarray, seed: int = 0) -> tuple[np.ndarray, float] | None:
@@ -68,7 +48,7 @@ def levelling(up_world: np.ndarray) -> np.ndarray:
     """T_level_world: the rotation taking ``up_world`` onto +z (the origin stays at the first camera;
     the map stage finds the floor's height itself)."""
     T = np.eye(4)
-    T[:3, :3] = rotation_between(up_world, np.array([0.0, 0.0, 1.0]))
+    T[:3, :3] = align_to_up(up_world)
     return T
 
 
@@ -79,7 +59,7 @@ def level(T_world_cam: list[np.ndarray], keyframe_clouds: list[tuple[np.ndarray,
         up = -(T_world_cam[0][:3, :3] @ gravity_cam)
         up_prior, how = up / np.linalg.norm(up), "IMU gravity"
     else:
-        up_prior, how = camera_up(T_world_cam), "the cameras' mean orientation"
+        up_prior, how = camera_up_world(np.asarray(T_world_cam)), "the cameras' mean orientation"
     pts = [(T[:3, :3] @ c.point.positions.numpy().T).T + T[:3, 3] for T, c in keyframe_clouds
            if len(c.point.positions)]
     points = np.concatenate(pts) if pts else np.zeros((0, 3))

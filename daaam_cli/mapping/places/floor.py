@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from daaam_cli.core.geometry import camera_up_world  # noqa: F401 - part of this module's API
 from daaam_cli.mapping.places.config import PlacesConfig
 
 
@@ -20,12 +21,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     if not np.isfinite(n) or n < 1e-9:
         raise ValueError(f"cannot normalise vector {v.tolist()}")
     return v / n
-
-
-def camera_up_world(T_world_cams: np.ndarray) -> np.ndarray:
-    """Mean up vector of the cameras: −mean of their y axes in the world (OpenCV y is down)."""
-    T = np.asarray(T_world_cams, dtype=np.float64).reshape(-1, 4, 4)
-    return _unit(-T[:, :3, 1].mean(axis=0))
 
 
 def _ransac_plane(points: np.ndarray, prior_up: np.ndarray, max_angle_deg: float, inlier_m: float,

@@ -55,11 +55,10 @@ def levelling(up_world: np.ndarray) -> np.ndarray:
 def level(T_world_cam: list[np.ndarray], keyframe_clouds: list[tuple[np.ndarray, Any]],
           gravity_cam: np.ndarray | None = None) -> tuple[np.ndarray, str]:
     """(T_level_world, how "up" was found): keyframe clouds as (T_world_cam, open3d.t cloud in camera)."""
-    if gravity_cam is not None:
+    if gravity_cam is not None:  # gravity is up itself: no plane to look for
         up = -(T_world_cam[0][:3, :3] @ gravity_cam)
-        up_prior, how = up / np.linalg.norm(up), "IMU gravity"
-    else:
-        up_prior, how = camera_up_world(np.asarray(T_world_cam)), "the cameras' mean orientation"
+        return levelling(up / np.linalg.norm(up)), "IMU gravity"
+    up_prior = camera_up_world(np.asarray(T_world_cam))
     pts = [(T[:3, :3] @ c.point.positions.numpy().T).T + T[:3, 3] for T, c in keyframe_clouds
            if len(c.point.positions)]
     points = np.concatenate(pts) if pts else np.zeros((0, 3))
@@ -67,7 +66,5 @@ def level(T_world_cam: list[np.ndarray], keyframe_clouds: list[tuple[np.ndarray,
         points = points[np.random.default_rng(0).choice(len(points), 200_000, replace=False)]
     plane = floor_plane(points, up_prior)
     if plane is None:
-        return levelling(up_prior), f"{how} (no floor plane found)"
-    if gravity_cam is not None:
-        return levelling(up_prior), how
+        return levelling(up_prior), "the cameras' mean orientation (no floor plane found)"
     return levelling(plane[0]), "the floor plane"

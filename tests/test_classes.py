@@ -400,3 +400,15 @@ def test_co_visible_tracks_of_one_confident_class_join_when_their_boxes_overlap(
     assert len(reconcile([back, beside], class_params=cp)) == 2  # side by side: their boxes barely overlap
     seat.class_weights = {"chair": 0.3}  # one weak look: not confident enough to join across co-visibility
     assert len(reconcile([back, seat], class_params=cp)) == 2
+
+
+def test_same_class_joins_never_grow_an_object_past_its_class_size():
+    """Leaked fragment boxes overlapping in a chain: each pair overlaps, but joining them all would
+    make a 3 m "chair" (a chair is at most 1.5 m); only what fits stays joined."""
+    cp = ClassVoteParams()
+    chain = [_record(k, [0.45 * k, 0, 0.5], [0.9, 0.5, 0.9], [0, 1, 2], np.eye(3)[k % 3], {"chair": 3.0})
+             for k in range(6)]  # co-visible, unlike features: only the class join could join them
+    merged = reconcile(chain, class_params=cp)
+    assert len(merged) > 1
+    for o in merged:
+        assert (o.bbox_max_xyz - o.bbox_min_xyz).max() <= 1.5 + 1e-9

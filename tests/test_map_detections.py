@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from daaam_cli.mapping.detections import MapDetectorConfig, box_groups, guide_segments, split_segment
+from daaam_cli.mapping.detections import MapDetectorConfig, box_groups, group_votes, guide_segments, split_segment
 from daaam_cli.mapping.segment import Segment
 from daaam_cli.models.detector import COCO_CLASSES
 
-CUP, TABLE, CHAIR, BOOK = (COCO_CLASSES.index(n) for n in ("cup", "dining table", "chair", "book"))
+CUP, TABLE, CHAIR, BOOK, TV = (COCO_CLASSES.index(n) for n in ("cup", "dining table", "chair", "book", "tv"))
 H, W = 240, 320
 
 
@@ -25,7 +25,7 @@ def test_a_segment_spanning_a_chair_and_a_table_is_split_between_them():
     seg = Segment.from_mask(chair | table, 0.9)
     boxes = np.array([[18, 58, 102, 202], [98, 98, 302, 202]], np.float32)
     out, counts = guide_segments([seg], rgb, boxes, np.array([CHAIR, TABLE]), MapDetectorConfig())
-    assert counts == {"split": 1, "carved": 0} and len(out) == 2
+    assert counts == {"split": 1, "carved": 0, "seeded": 0} and len(out) == 2
     parts = sorted(out, key=lambda s: s.box_xyxy[0])
     assert (parts[0].mask == chair).mean() > 0.98 and (parts[1].mask == table).mean() > 0.98
     assert parts[0].mask.sum() + parts[1].mask.sum() == seg.mask.sum()  # every pixel kept, once
@@ -48,7 +48,7 @@ def test_a_magazine_lying_on_the_table_top_is_carved_out_by_colour():
     top = _rect(20, 60, 300, 220)  # the table top segment holds the magazine (same plane)
     boxes = np.array([[146, 97, 204, 143]], np.float32)
     out, counts = guide_segments([Segment.from_mask(top, 0.8)], rgb, boxes, np.array([BOOK]), MapDetectorConfig())
-    assert counts == {"split": 0, "carved": 1} and len(out) == 2
+    assert counts == {"split": 0, "carved": 1, "seeded": 0} and len(out) == 2
     magazine = next(s for s in out if s.area_px < 5000)
     truth = np.zeros((H, W), bool)
     truth[100:140, 150:200] = True
@@ -94,3 +94,66 @@ def test_a_mug_on_the_table_is_not_grouped_with_the_table_top():
     boxes = np.array([[18, 98, 302, 202], [148, 118, 172, 152]], np.float32)
     groups = box_groups({1: top & ~mug, 2: mug, 3: other}, boxes, np.array([TABLE, CUP]), 0.8)
     assert groups == [(TABLE, [1, 3])]  # the mug overlaps its own cup box best
+
+
+def test_a_box_no_segment_holds_gets_a_segment_seeded_from_its_depth():
+    """A television flat on the wall: the segmenter took it for wall, the detector boxes it."""
+    rgb = np.full((H, W, 3), 200, np.uint8)
+    depth = np.full((H, W), 2.0, np.float32)  # the wall
+    depth[30:80, 100:180] = 1.95  # the screen's frame, 5 cm off the wall
+    depth[40:70, 110:170] = 0.0  # a black screen: no depth
+    depth[:, :20] = 0.8  # something near, outside the box
+    box = np.array([[98, 28, 182, 82]], np.float32)
+    mug = Segment.from_mask(_rect(250, 150, 270, 180), 0.9)
+    out, counts = guide_segments([mug], rgb, box, np.array([TV]), MapDetectorConfig(), depth)
+    assert counts["seeded"] == 1 and len(out) == 2
+    tv = out[1].mask
+    assert tv[28:82, 98:182].sum() == tv.sum() and tv.sum() > 0.4 * 84 * 54  # inside the box, most of it
+    assert not tv[40:70, 110:170].any()  # no pixels without depth
+    # a box a segment already holds, a huge box, and a box with no depth seed nothing
+    held = Segment.from_mask(_rect(98, 28, 182, 82), 0.9)
+    assert guide_segments([held], rgb, box, np.array([TV]), MapDetectorConfig(), depth)[1]["seeded"] == 0
+    huge = np.array([[0, 0, W, H]], np.float32)
+    assert guide_segments([mug], rgb, huge, np.array([TV]), MapDetectorConfig(), depth)[1]["seeded"] == 0
+    dark = np.zeros_like(depth)
+    assert guide_segments([mug], rgb, box, np.array([TV]), MapDetectorConfig(), dark)[1]["seeded"] == 0
+    # without depth (the describe path) or with seeding off, nothing is seeded
+    assert guide_segments([mug], rgb, box, np.array([TV]), MapDetectorConfig())[1]["seeded"] == 0
+    off = MapDetectorConfig(seed_max_claimed=0.0)
+    assert guide_segments([mug], rgb, box, np.array([TV]), off, depth)[1]["seeded"] == 0
+
+
+def test_the_parts_in_one_box_vote_as_one_mask():
+    """A chair's slats: each covers too little of the chair's box to vote; together they do."""
+    box = np.array([[38, 18, 102, 142]], np.float32)
+    slats = {k: _rect(40, 20 + 25 * k, 100, 32 + 25 * k) for k in range(5)}  # 5 slats, 12 px of every 25
+    votes = group_votes(slats, box, np.array([CHAIR]), np.array([0.9]), 0.8, 0.2)
+    assert sorted(t for t, _ in votes) == [0, 1, 2, 3, 4] and all(v.class_id == CHAIR for _, v in votes)
+    union = np.zeros((H, W), bool)
+    for m in slats.values():
+        union |= m
+    overlap = union[18:142, 38:102].sum() / (64 * 124)
+    assert abs(sum(v.weight for _, v in votes) - 0.9 * overlap) < 1e-6  # the members share the union's vote
+    # a member whose own mask votes for the box keeps its own vote and gets no share
+    seat = _rect(38, 18, 102, 100)
+    votes = group_votes({1: seat, 2: slats[4]}, box, np.array([CHAIR]), np.array([0.9]), 0.8, 0.2)
+    assert [t for t, _ in votes] == [2]
+    # one part alone is no group
+    assert group_votes({1: slats[0]}, box, np.array([CHAIR]), np.array([0.9]), 0.8, 0.2) == []
+
+
+def test_a_box_keeps_guiding_while_its_score_dips_after_a_confident_frame():
+    from daaam_cli.mapping.detections import sure_detections
+
+    cfg = MapDetectorConfig()  # guide 0.5, keep 0.3 at IoU 0.5
+    tv = np.array([[100, 10, 200, 60]], np.float32)
+    none = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))
+    assert not sure_detections(tv, np.array([TV]), np.array([0.4]), none, cfg).any()  # 0.4 alone: no
+    assert sure_detections(tv, np.array([TV]), np.array([0.51]), none, cfg).all()
+    previous = (tv, np.array([TV]))
+    moved = tv + np.array([6, 2, 6, 2], np.float32)  # the camera moved a little
+    assert sure_detections(moved, np.array([TV]), np.array([0.34]), previous, cfg).all()  # the dip keeps it
+    assert not sure_detections(moved, np.array([TV]), np.array([0.25]), previous, cfg).any()  # below keep
+    assert not sure_detections(moved, np.array([CHAIR]), np.array([0.34]), previous, cfg).any()  # other class
+    far = tv + np.array([80, 0, 80, 0], np.float32)
+    assert not sure_detections(far, np.array([TV]), np.array([0.34]), previous, cfg).any()  # elsewhere

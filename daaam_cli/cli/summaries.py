@@ -79,7 +79,7 @@ def print_map_summary(outcome: StageOutcome, run: Path) -> None:
     det = s.get("detector") or {}
     if det.get("ran"):
         table.add_row("detector", f"{det.get('model')} on {det.get('frames')} frames: {det.get('split', 0)} segments "
-                      f"split, {det.get('carved', 0)} carved, {det.get('class_votes', 0)} class votes")
+                      f"split, {det.get('carved', 0)} carved, {det.get('seeded', 0)} seeded, {det.get('class_votes', 0)} class votes")
     elif det:
         table.add_row("detector", f"not run: {det.get('reason')}")
     if s.get("platform"):

@@ -404,8 +404,14 @@ map:
     # 7-Scenes kitchen 70 % of the labelled objects the detector sees get their class (1 in 2 with 0)
     # for about 1.2x the map time (benchmarks/eval_real.py, bench_detector.py).
     every_n_frames: 3
-    # Only detections at least this confident split, carve or group segments (all of them vote).
+    # Only detections at least this confident split, carve, seed or group segments (all of them vote).
     guide_min_score: 0.5
+    # ... or this confident when they continue a guiding box of the previous detector frame (same
+    # class, IoU at least guide_keep_iou): a television scored 0.51, 0.34, 0.40 keeps guiding
+    # (hysteresis).
+    guide_keep_score: 0.3
+    # See guide_keep_score.
+    guide_keep_iou: 0.5
     # Split a segment between boxes of different classes when it covers at least this share of each.
     split_min_box_cover: 0.3
     # Carve an object out of a segment that covers at least this share of its box ...
@@ -418,6 +424,16 @@ map:
     carve_min_fill: 0.2
     # A track belongs to a box's group when at least this share of its mask lies inside the box.
     group_min_inside: 0.8
+    # Seed a segment from a box when segments hold at most this share of its pixels with depth (0:
+    # never).
+    seed_max_claimed: 0.15
+    # ... and the box covers at most this share of the image (a large box is mostly floor or wall).
+    seed_max_box_share: 0.15
+    # A seeded segment keeps the box's pixels within this distance of their median depth (metres).
+    seed_depth_band_m: 0.15
+    # The seeded segment's confidence (at least map.tracker.new_track_thresh, so it can start a
+    # track).
+    seed_score: 0.75
     # Parts smaller than this (pixels) are not kept apart.
     min_area_px: 150
     # A tracked mask votes for a box when (mask share inside) × (box share covered) is at least this.

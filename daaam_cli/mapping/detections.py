@@ -11,11 +11,16 @@ segments before tracking, and on the tracked masks after it:
   out (a magazine lying on the table top, of the same plane): the box's pixels whose colour
   differs from the segment's colour around the box by more than ``carve_min_colour_dist``
   (CIELAB ΔE) become a segment of their own, when they fill enough of the box;
+* **seed**: a box whose pixels no segment holds (``seed_max_claimed``; a television flat on the
+  wall, which the segmenter takes for part of the wall plane) gets a segment of its own: the
+  box's unclaimed pixels with depth near the box's median depth, when they fill enough of it;
 * **votes and groups**: each tracked mask votes for the boxes it overlaps
   (:func:`daaam_cli.core.classes.mask_votes`), and the tracks whose masks lie almost all
   (``group_min_inside``) inside one box are recorded as one group of that class; tracks
   grouped together in most of the frames where both were seen are parts of one object (a
-  chair's back, seat and slats), which reconciliation joins.
+  chair's back, seat and slats), which reconciliation joins. A group votes as one mask: the
+  union of its members' masks votes for its box, and each member gets its area's share of that
+  vote (a chair's slats, each too thin to cover its box, together do).
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from daaam_cli.core.classes import box_pixels, mask_box_shares
+from daaam_cli.core.classes import ClassVote, box_pixels, mask_box_shares, mask_votes
 from daaam_cli.core.config_fields import doc
 from daaam_cli.mapping.segment import Segment
 from daaam_cli.models.config import DetectorConfig
@@ -41,7 +46,11 @@ class MapDetectorConfig(DetectorConfig):
         "kitchen 70 % of the labelled objects the detector sees get their class (1 in 2 with 0) for about "
         "1.2x the map time (benchmarks/eval_real.py, bench_detector.py)."))
     guide_min_score: float = field(default=0.5, metadata=doc(
-        "Only detections at least this confident split, carve or group segments (all of them vote)."))
+        "Only detections at least this confident split, carve, seed or group segments (all of them vote)."))
+    guide_keep_score: float = field(default=0.3, metadata=doc(
+        "... or this confident when they continue a guiding box of the previous detector frame (same class, "
+        "IoU at least guide_keep_iou): a television scored 0.51, 0.34, 0.40 keeps guiding (hysteresis)."))
+    guide_keep_iou: float = field(default=0.5, metadata=doc("See guide_keep_score."))
     split_min_box_cover: float = field(default=0.3, metadata=doc(
         "Split a segment between boxes of different classes when it covers at least this share of each."))
     carve_min_box_cover: float = field(default=0.6, metadata=doc(
@@ -53,9 +62,40 @@ class MapDetectorConfig(DetectorConfig):
     carve_min_fill: float = field(default=0.2, metadata=doc("A carved object fills at least this share of its box."))
     group_min_inside: float = field(default=0.8, metadata=doc(
         "A track belongs to a box's group when at least this share of its mask lies inside the box."))
+    seed_max_claimed: float = field(default=0.15, metadata=doc(
+        "Seed a segment from a box when segments hold at most this share of its pixels with depth (0: never)."))
+    seed_max_box_share: float = field(default=0.15, metadata=doc(
+        "... and the box covers at most this share of the image (a large box is mostly floor or wall)."))
+    seed_depth_band_m: float = field(default=0.15, metadata=doc(
+        "A seeded segment keeps the box's pixels within this distance of their median depth (metres)."))
+    seed_score: float = field(default=0.75, metadata=doc(
+        "The seeded segment's confidence (at least map.tracker.new_track_thresh, so it can start a track)."))
     min_area_px: int = field(default=150, metadata=doc("Parts smaller than this (pixels) are not kept apart."))
     vote_min_overlap: float = field(default=0.2, metadata=doc(
         "A tracked mask votes for a box when (mask share inside) × (box share covered) is at least this."))
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) IoU of (N, 4) and (M, 4) boxes (x0, y0, x1, y1)."""
+    a, b = np.asarray(a, np.float64).reshape(-1, 4), np.asarray(b, np.float64).reshape(-1, 4)
+    lo, hi = np.maximum(a[:, None, :2], b[None, :, :2]), np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.clip(hi - lo, 0, None).prod(-1)
+    area_a, area_b = np.clip(a[:, 2:] - a[:, :2], 0, None).prod(-1), np.clip(b[:, 2:] - b[:, :2], 0, None).prod(-1)
+    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
+
+
+def sure_detections(boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
+                    previous: tuple[np.ndarray, np.ndarray], cfg: MapDetectorConfig) -> np.ndarray:
+    """(N,) bool: the detections that guide the segments: at least ``guide_min_score``, or at least
+    ``guide_keep_score`` where they continue one of the ``previous`` guiding (boxes, class ids)."""
+    scores = np.asarray(scores)
+    sure = scores >= cfg.guide_min_score
+    prev_boxes, prev_ids = previous
+    if len(prev_ids) and len(scores):
+        iou = box_iou(boxes_xyxy, prev_boxes)
+        iou[np.asarray(class_ids)[:, None] != np.asarray(prev_ids)[None, :]] = 0.0
+        sure |= (scores >= cfg.guide_keep_score) & (iou.max(axis=1) >= cfg.guide_keep_iou)
+    return sure
 
 
 def split_segment(mask: np.ndarray, boxes: list[tuple[int, int, int, int]]) -> list[np.ndarray]:
@@ -114,13 +154,45 @@ def carve_segment(rgb: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, i
     return out
 
 
+def seed_segment(claimed: np.ndarray, depth_m: np.ndarray, box: tuple[int, int, int, int],
+                 cfg: MapDetectorConfig) -> np.ndarray | None:
+    """A segment for a box the segments left alone: its unclaimed pixels with depth within
+    ``seed_depth_band_m`` of their median (the largest connected part), or None when segments
+    already hold the box, it is too large, or too little of it is left."""
+    h, w = depth_m.shape
+    x0, y0, x1, y1 = box
+    box_px = (x1 - x0) * (y1 - y0)
+    if cfg.seed_max_claimed <= 0 or x1 - x0 < 4 or y1 - y0 < 4 or box_px > cfg.seed_max_box_share * h * w:
+        return None
+    d = depth_m[y0:y1, x0:x1]
+    valid = np.isfinite(d) & (d > 0)
+    n_valid = int(np.count_nonzero(valid))
+    if n_valid < max(cfg.min_area_px, 0.25 * box_px):  # no depth here (a black screen with no frame)
+        return None
+    held = claimed[y0:y1, x0:x1] & valid
+    if np.count_nonzero(held) > cfg.seed_max_claimed * n_valid:
+        return None
+    free = valid & ~held
+    near = free & (np.abs(d - np.median(d[free])) <= cfg.seed_depth_band_m)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(near.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return None
+    best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[best, cv2.CC_STAT_AREA] < max(cfg.min_area_px, cfg.carve_min_fill * box_px):
+        return None
+    out = np.zeros((h, w), bool)
+    out[y0:y1, x0:x1] = labels == best
+    return out
+
+
 def guide_segments(segments: list[Segment], rgb: np.ndarray, boxes_xyxy: np.ndarray, class_ids: np.ndarray,
-                   cfg: MapDetectorConfig) -> tuple[list[Segment], dict[str, int]]:
-    """Split and carve ``segments`` by the detection boxes (see the module docstring); counts of each."""
+                   cfg: MapDetectorConfig, depth_m: np.ndarray | None = None) -> tuple[list[Segment], dict[str, int]]:
+    """Split and carve ``segments`` by the detection boxes and, given the frame's depth, seed a
+    segment in a box no segment holds (see the module docstring); counts of each."""
     h, w = rgb.shape[:2]
     boxes = [box_pixels(b, w, h) for b in np.asarray(boxes_xyxy)]
     out: list[Segment] = []
-    counts = {"split": 0, "carved": 0}
+    counts = {"split": 0, "carved": 0, "seeded": 0}
     for seg in segments:
         area = int(seg.area_px)
         shares = [mask_box_shares(seg.mask, area, b) for b in boxes]
@@ -147,6 +219,16 @@ def guide_segments(segments: list[Segment], rgb: np.ndarray, boxes_xyxy: np.ndar
             out.append(Segment.from_mask(part, seg.score, seg.class_hint, seg.gt_id))
             mask = rest
         out.append(seg if mask is seg.mask else Segment.from_mask(mask, seg.score, seg.class_hint, seg.gt_id))
+    if depth_m is not None and cfg.seed_max_claimed > 0:
+        claimed = np.zeros((h, w), bool)
+        for seg in out:
+            claimed |= seg.mask
+        for box in sorted(boxes, key=lambda b: (b[2] - b[0]) * (b[3] - b[1])):  # the smaller boxes first
+            part = seed_segment(claimed, depth_m, box, cfg)
+            if part is not None:
+                counts["seeded"] += 1
+                out.append(Segment.from_mask(part, cfg.seed_score))
+                claimed |= part
     return out, counts
 
 
@@ -156,6 +238,35 @@ def box_groups(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: 
     box its mask overlaps best ((share inside) × (box share covered)), when at least ``min_inside``
     of the mask lies inside it and the mask covers at least ``min_cover`` of it (a mug on the
     table is in the table's box, but overlaps its own cup box better)."""
+    members = _box_members(masks, boxes_xyxy, min_inside, min_cover)
+    return [(int(class_ids[k]), tids) for k, tids in members.items()]
+
+
+def group_votes(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
+                min_inside: float, min_overlap: float,
+                valid: np.ndarray | None = None) -> list[tuple[int, ClassVote]]:
+    """(track id, vote) of the tracks in each box's group (:func:`box_groups`) whose own masks
+    do not vote for that box: the union of the group's masks votes, and each member gets its
+    share of the union's area of that vote."""
+    out = []
+    for k, tids in _box_members(masks, boxes_xyxy, min_inside).items():
+        box = np.asarray(boxes_xyxy)[k:k + 1]
+        own = {t for t in tids if mask_votes(masks[t], box, class_ids[k:k + 1], scores[k:k + 1], min_overlap, valid)}
+        union = np.zeros_like(masks[tids[0]])
+        for t in tids:
+            union |= masks[t]
+        total = int(np.count_nonzero(union))
+        for v in mask_votes(union, box, class_ids[k:k + 1], scores[k:k + 1], min_overlap, valid):
+            for t in tids:
+                if t not in own:
+                    share = np.count_nonzero(masks[t]) / total
+                    out.append((t, ClassVote(v.class_id, v.weight * share, v.score, v.overlap)))
+    return out
+
+
+def _box_members(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, min_inside: float,
+                 min_cover: float = 0.05) -> dict[int, list[int]]:
+    """box index → the track ids of its group (two or more), as :func:`box_groups` assigns them."""
     boxes = np.asarray(boxes_xyxy)
     members: dict[int, list[int]] = {}
     for tid, mask in masks.items():
@@ -170,4 +281,4 @@ def box_groups(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: 
                 best, best_k = in_share * cover, -1
         if best_k >= 0:
             members.setdefault(best_k, []).append(int(tid))
-    return [(int(class_ids[k]), sorted(tids)) for k, tids in sorted(members.items()) if len(tids) >= 2]
+    return {k: sorted(tids) for k, tids in sorted(members.items()) if len(tids) >= 2}

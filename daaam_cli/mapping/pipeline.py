@@ -18,7 +18,7 @@ import numpy as np
 from daaam_cli.core.classes import mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
-from daaam_cli.mapping.detections import box_groups, guide_segments
+from daaam_cli.mapping.detections import box_groups, group_votes, guide_segments, sure_detections
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
@@ -138,8 +138,10 @@ class MapStep:
             self.detector_status = {"ran": False, "reason": "no frame had segments"}
         self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
-        self.guide_counts = {"frames": 0, "split": 0, "carved": 0}
+        self.guide_counts = {"frames": 0, "split": 0, "carved": 0, "seeded": 0}
         self._last_dets: Any = None
+        self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
+        self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -164,14 +166,16 @@ class MapStep:
         if self.detector is not None:
             if self._count % self.cfg.detector.every_n_frames == 0:
                 dets = self._last_dets = self.detector.detect(frame.rgb)
+                self._last_sure = sure_detections(dets.boxes_xyxy, dets.class_ids, dets.scores,
+                                                  self._sure_boxes, self.cfg.detector)
+                self._sure_boxes = (dets.boxes_xyxy[self._last_sure], dets.class_ids[self._last_sure])
                 self.guide_counts["frames"] += 1
             # between detector frames the latest boxes still guide the segments (a few pixels off at
             # most), so a carved or split object is segmented alike in every frame and tracked as one
-            guide = dets if dets is not None else self._last_dets
-            sure = None if guide is None else guide.scores >= self.cfg.detector.guide_min_score
-            if sure is not None and sure.any():
+            guide, sure = self._last_dets, self._last_sure
+            if guide is not None and sure.any():
                 segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy[sure], guide.class_ids[sure],
-                                                  self.cfg.detector)
+                                                  self.cfg.detector, frame.depth_m)
                 for k, v in counts.items():
                     self.guide_counts[k] += v
             t = self._tick("detect", t)
@@ -213,8 +217,11 @@ class MapStep:
         for tid, mask in masks.items():
             for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap, valid):
                 self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
-        sure = dets.scores >= dc.guide_min_score
-        for cid, members in box_groups(masks, dets.boxes_xyxy[sure], dets.class_ids[sure], dc.group_min_inside):
+        sure = self._last_sure  # the boxes that guided this frame's segments (dets are this frame's)
+        boxes, class_ids, scores = dets.boxes_xyxy[sure], dets.class_ids[sure], dets.scores[sure]
+        for tid, v in group_votes(masks, boxes, class_ids, scores, dc.group_min_inside, dc.vote_min_overlap, valid):
+            self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
+        for cid, members in box_groups(masks, boxes, class_ids, dc.group_min_inside):
             self.box_groups.append((frame_index, cid, members))
 
     def _fold_duplicates(self) -> None:

@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import ClassVoteParams, resolve_class
+from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, resolve_class
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
 
@@ -361,7 +361,9 @@ def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int
                               cp: ClassVoteParams) -> None:
     """Join groups, co-visible or not, whose summed votes name the same class confidently and whose
     boxes overlap by ``same_class_min_inside`` of the smaller one: two tracks of one chair (its back
-    and its seat) seen in the same frames. Two chairs side by side overlap far less."""
+    and its seat) seen in the same frames. Two chairs side by side overlap far less. A join whose
+    box would be larger than the class's largest plausible side (``CLASS_MAX_SIZE_M``) is refused,
+    so joins cannot chain through leaked fragment boxes into a room-sized "chair"."""
     named: dict[int, str] = {}
     boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for r in sorted(members):
@@ -374,7 +376,8 @@ def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int
     by_class: dict[str, list[int]] = {}
     for r, name in named.items():
         by_class.setdefault(name, []).append(r)
-    for roots in by_class.values():  # only groups of one class are compared; a join grows the kept box
+    for name, roots in by_class.items():  # only groups of one class are compared; a join grows the kept box
+        largest_m = CLASS_MAX_SIZE_M.get(name, np.inf)  # ... never past the class's size (no chain of chairs)
         changed = True
         while changed:
             changed = False
@@ -386,7 +389,8 @@ def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int
                     (amin, amax), (bmin, bmax) = boxes[a], boxes[b]
                     inter = np.clip(np.minimum(amax, bmax) - np.maximum(amin, bmin), 0, None).prod()
                     smaller = min(np.clip(amax - amin, 1e-9, None).prod(), np.clip(bmax - bmin, 1e-9, None).prod())
-                    if inter / smaller >= p.same_class_min_inside:
+                    joined_side = float((np.maximum(amax, bmax) - np.minimum(amin, bmin)).max())
+                    if inter / smaller >= p.same_class_min_inside and joined_side <= largest_m:
                         join(b, a)
                         boxes[a] = (np.minimum(amin, bmin), np.maximum(amax, bmax))
                         changed = True

@@ -43,7 +43,7 @@ class MapDetectorConfig(DetectorConfig):
     every_n_frames: int = field(default=3, metadata=doc(
         "Run the detector on every n-th mapped frame to split, carve and group segments by its boxes and "
         "to collect class votes (0: off; describe still runs it on its selected frames). 3: on the 7-Scenes "
-        "kitchen 70 % of the labelled objects the detector sees get their class (1 in 2 with 0) for about "
+        "kitchen 80 % of the labelled objects the detector sees get their class (1 in 2 with 0) for about "
         "1.2x the map time (benchmarks/eval_real.py, bench_detector.py)."))
     guide_min_score: float = field(default=0.5, metadata=doc(
         "Only detections at least this confident split, carve, seed or group segments (all of them vote)."))

@@ -116,6 +116,8 @@ class MapStep:
             from daaam_cli.errors import ConfigError
 
             raise ConfigError(f"map.tracker.association '{association}' is not one of auto, botsort, ground_truth")
+        # ground-truth segments are the whole truth: a seeded segment would have no ground-truth id
+        self._seed_segments = association != "ground_truth"
         if association == "ground_truth":
             from daaam_cli.mapping.gt_tracker import GroundTruthTracker
 
@@ -175,7 +177,7 @@ class MapStep:
             guide, sure = self._last_dets, self._last_sure
             if guide is not None and sure.any():
                 segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy[sure], guide.class_ids[sure],
-                                                  self.cfg.detector, frame.depth_m)
+                                                  self.cfg.detector, frame.depth_m if self._seed_segments else None)
                 for k, v in counts.items():
                     self.guide_counts[k] += v
             t = self._tick("detect", t)

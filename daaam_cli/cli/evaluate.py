@@ -115,6 +115,7 @@ def eval_memory(
     from daaam_cli.cli.console import console
     from daaam_cli.cli.query_views import print_memory_metrics, run_dir_of
     from daaam_cli.errors import InputError
+    from daaam_cli.evaluate.longterm import load_events, longterm_metrics
     from daaam_cli.evaluate.memory import (
         evaluate_memory,
         load_ground_truth,
@@ -136,6 +137,10 @@ def eval_memory(
     doc = evaluate_memory(graph, gt, embed, match_radius_m=match_radius, min_visible_s=min_visible)
     doc["regions"] = region_metrics(graph, load_rooms(ground_truth))
     doc["moved_objects"] = moved_object_metrics(graph, gt, match_radius)
+    events, duration_s = load_events(ground_truth)
+    if duration_s is None:  # the memory's own end: its last sighting
+        duration_s = max((o.last_seen_s for o in graph.objects), default=0.0)
+    doc["longterm"] = longterm_metrics(graph, gt, events, duration_s, min_visible_s=min_visible)
     doc = {**doc, "producer": f"daaam {__version__}",
            "inputs": {"scene_graph": str(scene_graph_path(Path(run))), "ground_truth": str(ground_truth)}}
     if out_file is None:

@@ -42,6 +42,7 @@ def _title(what: str, at_s: float | None, count: int) -> str:
 
 
 def print_objects(results: list[dict[str, Any]], what: str, at_s: float | None) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     has_score = any("score" in r for r in results)
@@ -57,7 +58,9 @@ def print_objects(results: list[dict[str, Any]], what: str, at_s: float | None) 
         desc = r["description"] + (" [dynamic]" if r.get("dynamic") else "")
         if len(r.get("placements") or []) > 1:
             desc += f" [moved {len(r['placements']) - 1}×]"
-        table.add_row(str(r["id"]), "-" if metric is None else f"{metric:.3f}", desc, _xyz(r["position_xyz"]),
+        if r.get("gone_since_s") is not None:
+            desc += f" [gone since {r['gone_since_s']:.1f} s]"
+        table.add_row(str(r["id"]), "-" if metric is None else f"{metric:.3f}", escape(desc), _xyz(r["position_xyz"]),
                       "-" if r.get("region_id") is None else str(r["region_id"]), _timeline(r["observation_timeline"]))
     out.print(table)
 
@@ -163,6 +166,23 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
         found = sum(1 for p in mv["placements"] if p.get("found"))
         rows.append((f"moved {mv['class']} #{mv['gt_id']}: positions remembered",
                      f"{found} of {len(mv['placements'])}"))
+    lt = doc.get("longterm") or {}
+    if lt.get("static_objects"):
+        def sec(key: str) -> str:
+            return "-" if lt.get(key) is None else f"{lt[key]:.1f}"
+        share = "-" if lt["duplicated_share"] is None else f"{100 * lt['duplicated_share']:.1f} %"
+        nodes = "-" if lt["nodes_per_found_object"] is None else f"{lt['nodes_per_found_object']:.2f}"
+        rows += [
+            ("static objects: found / with duplicates", f"{lt['found']} of {lt['static_objects']} / {share}"),
+            ("graph nodes per found static object", nodes),
+            ("first-seen error median / p90 (s, nearest node)",
+             f"{sec('first_seen_error_median_s')} / {sec('first_seen_error_p90_s')}"),
+            ("last-seen error median / p90 (s, nearest node)",
+             f"{sec('last_seen_error_median_s')} / {sec('last_seen_error_p90_s')}"),
+        ]
+        for ev in lt.get("event_rows") or []:
+            rows.append((f"{ev['type']} #{ev['object_id']} at {ev['t_s']:.1f} s: known at the end",
+                         "never in memory" if ev["known"] is None else ("yes" if ev["known"] else "no")))
     for name, value in rows:
         table.add_row(name, value)
     out.print(table)

@@ -256,6 +256,18 @@ map:
     motion_consistent_margin_m: 0.05
     # Motion check: left-behind points tested (evenly subsampled).
     motion_sample_points: 400
+    # Absence (a static fragment's place seen empty, the placements' absent_since_s): the first frame,
+    # at least a second after the fragment was last observed, in which at least this share of its
+    # voting surface points are seen through (the margins of the motion check); 0 turns it off.
+    absence_min_share: 0.7
+    # Absence: ... and at least this many of its points see through (a glance at the place's edge does
+    # not count).
+    absence_min_votes: 10
+    # Absence: surface points tested per fragment (evenly subsampled).
+    absence_sample_points: 48
+    # Absence: frames are tested at most this often (seconds): the time of absence is known to this
+    # resolution.
+    absence_every_s: 0.5
     # Running-median window (observations) applied to the per-observation centroids before the dynamic
     # test.
     smoothing_window: 5

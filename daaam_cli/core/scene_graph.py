@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 FORMAT = "daaam.scene_graph"
-SCHEMA_VERSION = "1.1"  # 1.1: objects carry class_name, class_score, class_votes
+SCHEMA_VERSION = "1.2"  # 1.1: objects carry class_name, class_score, class_votes; 1.2: absent_since_s
 
 
 @dataclass
@@ -29,11 +29,18 @@ class DescriptionEntry:
 
 @dataclass
 class Placement:
-    """Where an object stood during ``[start_s, end_s]`` (several for a moved object)."""
+    """Where an object stood during ``[start_s, end_s]`` (several for a moved object);
+    ``absent_since_s``: the first time after ``end_s`` the place was seen empty (None: never
+    seen empty, as far as the recording shows)."""
 
     position_xyz: np.ndarray
     start_s: float
     end_s: float
+    absent_since_s: float | None = None
+
+    def present_at(self, t_s: float) -> bool:
+        """Whether the memory shows the object here at ``t_s`` (placed by then, not seen gone)."""
+        return self.start_s <= t_s and (self.absent_since_s is None or t_s < self.absent_since_s)
 
 
 @dataclass
@@ -156,7 +163,9 @@ class SceneGraph:
             timeline = [(s, min(e, t_s)) for s, e in o.observation_timeline if s <= t_s]
             history = [DescriptionEntry(h.description, h.start_s, min(h.end_s, t_s))
                        for h in o.history if h.start_s <= t_s]
-            placements = [Placement(p.position_xyz, p.start_s, min(p.end_s, t_s))
+            placements = [Placement(p.position_xyz, p.start_s, min(p.end_s, t_s),
+                                    p.absent_since_s if p.absent_since_s is not None and p.absent_since_s <= t_s
+                                    else None)  # not yet known at t_s
                           for p in o.placements if p.start_s <= t_s]
             traj = [row for row in o.trajectory if row[0] <= t_s]
             last_seen = max([e for _, e in timeline], default=o.first_seen_s)
@@ -218,8 +227,8 @@ class SceneGraph:
                 "first_seen_s": o.first_seen_s,
                 "last_seen_s": o.last_seen_s,
                 "observation_timeline": [[float(s), float(e)] for s, e in o.observation_timeline],
-                "placements": [{"position_xyz": vec(p.position_xyz), "start_s": p.start_s, "end_s": p.end_s}
-                               for p in o.placements],
+                "placements": [{"position_xyz": vec(p.position_xyz), "start_s": p.start_s, "end_s": p.end_s,
+                                "absent_since_s": p.absent_since_s} for p in o.placements],
                 "region_id": o.region_id,
                 "dynamic": bool(o.dynamic),
                 "trajectory": [[float(x) for x in row] for row in o.trajectory],
@@ -269,7 +278,8 @@ class SceneGraph:
             observation_timeline=[(float(s), float(e)) for s, e in o["observation_timeline"]],
             history=[DescriptionEntry(h["description"], float(h["start_s"]), float(h["end_s"]))
                      for h in o.get("history", [])],
-            placements=[Placement(arr3(p["position_xyz"]), float(p["start_s"]), float(p["end_s"]))
+            placements=[Placement(arr3(p["position_xyz"]), float(p["start_s"]), float(p["end_s"]),
+                                  None if p.get("absent_since_s") is None else float(p["absent_since_s"]))
                         for p in o.get("placements", [])],
             region_id=o.get("region_id"), dynamic=bool(o.get("dynamic", False)),
             trajectory=[tuple(float(x) for x in row) for row in o.get("trajectory", [])],  # type: ignore[misc]

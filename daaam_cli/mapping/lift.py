@@ -83,6 +83,16 @@ class LiftConfig:
         "(tight, so the table top behind an object taken off it does not count)."))
     motion_sample_points: int = field(default=400, metadata=doc(
         "Motion check: left-behind points tested (evenly subsampled)."))
+    absence_min_share: float = field(default=0.7, metadata=doc(
+        "Absence (a static fragment's place seen empty, the placements' absent_since_s): the first frame, at "
+        "least a second after the fragment was last observed, in which at least this share of its voting "
+        "surface points are seen through (the margins of the motion check); 0 turns it off."))
+    absence_min_votes: int = field(default=10, metadata=doc(
+        "Absence: ... and at least this many of its points see through (a glance at the place's edge does not count)."))
+    absence_sample_points: int = field(default=48, metadata=doc(
+        "Absence: surface points tested per fragment (evenly subsampled)."))
+    absence_every_s: float = field(default=0.5, metadata=doc(
+        "Absence: frames are tested at most this often (seconds): the time of absence is known to this resolution."))
     smoothing_window: int = field(default=5, metadata=doc(
         "Running-median window (observations) applied to the per-observation centroids before "
         "the dynamic test."))

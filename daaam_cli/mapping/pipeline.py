@@ -25,7 +25,7 @@ from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platf
 from daaam_cli.mapping.segment import make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
-from daaam_cli.mapping.views import DepthView, in_view, make_view, seen_through_votes
+from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, make_view, seen_through_votes
 
 SUBSTAGES = ("segment", "detect", "track", "lift", "integrate", "freespace", "finalize", "places")
 
@@ -70,6 +70,7 @@ class MapResult:
     detector_status: dict[str, Any] = field(default_factory=dict)
     detector_classes: tuple[str, ...] = ()
     guide_counts: dict[str, int] = field(default_factory=dict)
+    absent_since_ns: dict[int, int] = field(default_factory=dict)  # fragment id → its place first seen empty
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
@@ -288,7 +289,27 @@ class MapStep:
         result.detector_status = self.detector_status
         result.detector_classes = tuple(self.detector.classes) if self.detector is not None else ()
         result.guide_counts = dict(self.guide_counts)
+        t = time.perf_counter()
+        result.absent_since_ns = self._absences(fragments)
+        self._tick("absence", t)
         return result
+
+    def _absences(self, fragments: list[Fragment]) -> dict[int, int]:
+        """Fragment id → the stamp its place was first seen empty (static fragments; see
+        :func:`daaam_cli.mapping.views.first_seen_empty`)."""
+        lc = self.cfg.lift
+        static = [f for f in fragments if not f.is_dynamic and len(f.points_xyz)]
+        if lc.absence_min_share <= 0 or not static:
+            return {}
+        pts = []
+        for f in static:
+            k = np.linspace(0, len(f.points_xyz) - 1, min(len(f.points_xyz), lc.absence_sample_points)).astype(np.int64)
+            pts.append(np.asarray(f.points_xyz, np.float64)[k])
+        found = first_seen_empty(self._views, pts, np.array([f.last_stamp_ns for f in static], np.int64),
+                                 min_share=lc.absence_min_share, min_votes=lc.absence_min_votes,
+                                 every_s=lc.absence_every_s, through_margin_m=lc.motion_through_margin_m,
+                                 consistent_margin_m=lc.motion_consistent_margin_m)
+        return {f.fragment_id: ns for f, ns in zip(static, found, strict=True) if ns is not None}
 
     def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:
         lc = self.cfg.lift

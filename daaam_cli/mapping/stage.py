@@ -67,6 +67,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "points_xyz_f32": [np.asarray(f.points_xyz, np.float32).tobytes() for f in frags],
         "points_rgb_u8": [np.asarray(f.points_rgb, np.uint8).tobytes() for f in frags],
         "gt_id": [result.fragment_gt_id(f) for f in frags],
+        "absent_since_ns": [result.absent_since_ns.get(f.fragment_id) for f in frags],
     }, schema=mt.fragments_schema()), _header(mt.FRAG_FORMAT, cfg_hash))
     pr = result.places
     places_extra = {"up_world": np.asarray(pr.up_world).tolist(), "up_source": pr.up_source,

@@ -11,7 +11,9 @@ are asked of them at the end of the map stage:
   block counts as seen through only when even its nearest return lies beyond the point. A
   static object's surface stays "consistent" (a return at its depth); the space a moved object
   left is "seen through". The lifter uses it to confirm that a fragment whose centre travelled
-  really moved (a long counter seen piece by piece also has a travelling centroid).
+  really moved (a long counter seen piece by piece also has a travelling centroid);
+- **seen empty** (:func:`first_seen_empty`): when a static object's place was first looked
+  through after it was last observed (it was taken away): its placement's ``absent_since_s``.
 """
 
 from __future__ import annotations
@@ -92,3 +94,45 @@ def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen
         through += int(np.count_nonzero(ret & (d > z + through_margin_m)))
         consistent += int(np.count_nonzero(ret & (np.abs(d - z) <= consistent_margin_m)))
     return through, consistent
+
+
+def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_seen_ns: np.ndarray, *,
+                     min_share: float, min_votes: int, every_s: float = 0.5, after_s: float = 1.0,
+                     through_margin_m: float = 0.1, consistent_margin_m: float = 0.05,
+                     max_depth_m: float = 4.0) -> list[int | None]:
+    """For each fragment (its surface points, the stamp it was last observed): the stamp of the
+    first view at least ``after_s`` later (views at most every ``every_s``) in which at least
+    ``min_votes`` of its points, and ``min_share`` of those that vote, are seen through (votes as
+    in :func:`seen_through_votes`); None when no view sees its place empty. One pass over the
+    views for all fragments."""
+    n = len(points_xyz)
+    out: list[int | None] = [None] * n
+    if n == 0 or not views:
+        return out
+    owner = np.concatenate([np.full(len(p), k, np.int64) for k, p in enumerate(points_xyz)])
+    if owner.size == 0:
+        return out
+    pts = np.concatenate([np.asarray(p, np.float64).reshape(-1, 3) for p in points_xyz])
+    ready_ns = np.asarray(last_seen_ns, np.int64) + int(after_s * 1e9)
+    open_ = np.array([len(p) > 0 for p in points_xyz])
+    next_ns = -(2 ** 62)
+    for view in views:
+        if view.stamp_ns < next_ns:
+            continue
+        next_ns = view.stamp_ns + int(every_s * 1e9)
+        live = open_ & (ready_ns < view.stamp_ns)
+        if not live.any():
+            continue
+        sel = np.flatnonzero(live[owner])
+        idx, z, d = project(view, pts[sel], min_depth_m=0.3, max_depth_m=max_depth_m)
+        if idx.size == 0:
+            continue
+        who = owner[sel[idx]]
+        ret = d > 0
+        through = np.bincount(who, weights=ret & (d > z + through_margin_m), minlength=n)
+        consistent = np.bincount(who, weights=ret & (np.abs(d - z) <= consistent_margin_m), minlength=n)
+        empty = live & (through >= min_votes) & (through >= min_share * (through + consistent))
+        for k in np.flatnonzero(empty):
+            out[k] = int(view.stamp_ns)
+        open_ &= ~empty
+    return out

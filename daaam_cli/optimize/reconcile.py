@@ -79,6 +79,7 @@ class FragmentRecord:
     points_rgb: np.ndarray | None = None  # (n, 3) their colours, 0-255
     class_weights: dict[str, float] = field(default_factory=dict)  # class name → summed vote weight
     match_feature: np.ndarray | None = None  # the feature of the text without the class (None: ``feature``)
+    absent_since_s: float | None = None  # the map saw its place empty then (after last_seen_s); None: never
 
 
 @dataclass
@@ -145,6 +146,7 @@ class MergedObject:
     class_weights: dict[str, float] = field(default_factory=dict)  # summed votes of all its fragments
     class_name: str | None = None
     class_score: float = 0.0  # the class's share of the votes
+    absent_since_s: float | None = None  # its place seen empty after its last observation (see reconcile)
 
 
 def class_name_of(weights: dict[str, float], params: ClassVoteParams | None) -> tuple[str, float] | None:
@@ -490,6 +492,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         for g in group:
             group_weights = _add_weights(group_weights, g.class_weights)
         named = class_name_of(group_weights, class_params)
+        # gone when the place of what was seen last of it was seen empty, after every look at any of its parts
+        absent = [g.absent_since_s for g in group if g.absent_since_s is not None and g.last_seen_s >= last_seen
+                  and g.absent_since_s > last_seen]
         objects.append(MergedObject(
             fragment_ids=[g.fragment_id for g in group],
             centroid_xyz=centroid,
@@ -507,5 +512,6 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             class_weights=group_weights,
             class_name=None if named is None else named[0],
             class_score=0.0 if named is None else float(named[1]),
+            absent_since_s=min(absent) if absent else None,
         ))
     return objects

@@ -22,7 +22,7 @@ from daaam_cli.core.config_fields import config_hash
 from daaam_cli.core.geometry import invert_T
 
 FORMAT = "daaam.optimize.objects"
-SCHEMA_VERSION = "1.1"  # 1.1: class_name, class_score, class_votes
+SCHEMA_VERSION = "1.2"  # 1.1: class_name, class_score, class_votes; 1.2: absent_since_s
 
 
 
@@ -100,6 +100,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
 
         frag_ids = np.asarray(frags.column("fragment_id").to_pylist())
         dynamic = np.asarray(frags.column("dynamic").to_pylist(), dtype=bool)
+        absent_ns = (frags.column("absent_since_ns").to_pylist() if "absent_since_ns" in frags.column_names
+                     else [None] * len(frag_ids))  # map artifacts before 1.3 have no absences
         centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmin = np.asarray(frags.column("bbox_min_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmax = np.asarray(frags.column("bbox_max_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
@@ -200,7 +202,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows,
                 points_xyz=ds.fragment_points(frags, k),
                 points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3),
-                class_weights=class_weights.get(int(fid), {})))
+                class_weights=class_weights.get(int(fid), {}),
+                absent_since_s=None if absent_ns[k] is None else float(sec(absent_ns[k]))))
         places_extra = read_header(run / layout.MAP_PLACES).extra
         up = places_extra.get("up_world")
         floor_h = places_extra.get("floor_height_m")
@@ -222,6 +225,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             "observation_timeline": [[s, e] for s, e in o.timeline],
             "first_seen_s": o.first_seen_s,
             "last_seen_s": o.last_seen_s,
+            "absent_since_s": o.absent_since_s,
             "num_observations": o.num_observations,
             "dynamic": o.dynamic,
             "trajectory": [list(r) for r in o.trajectory],

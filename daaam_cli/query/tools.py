@@ -42,7 +42,12 @@ def object_record(o: ObjectNode) -> dict[str, Any]:
         "last_seen_s": round(o.last_seen_s, 2),
         "observation_timeline": [[round(s, 2), round(e, 2)] for s, e in o.observation_timeline],
         "placements": [{"position_xyz": [round(float(x), 3) for x in p.position_xyz], "start_s": round(p.start_s, 2),
-                        "end_s": round(p.end_s, 2)} for p in o.placements],
+                        "end_s": round(p.end_s, 2),
+                        "absent_since_s": None if p.absent_since_s is None else round(p.absent_since_s, 2)}
+                       for p in o.placements],
+        # the place was seen empty (by the memory's time: `--at` keeps only absences known by then)
+        "gone_since_s": (None if not o.placements or o.placements[-1].absent_since_s is None
+                         else round(o.placements[-1].absent_since_s, 2)),
         "region_id": o.region_id,
         "dynamic": o.dynamic,
         "trajectory": [[round(float(x), 3) for x in row] for row in o.trajectory[:: max(1, len(o.trajectory) // 20)]],

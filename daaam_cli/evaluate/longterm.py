@@ -1,0 +1,161 @@
+"""Long-term memory metrics: one node per object, timelines, and what the memory knows after
+each event (``daaam eval memory``, block ``longterm``).
+
+Protocol, for simulator ground truth:
+
+- **Nodes per object**: for every static ground-truth object (one placement, no trajectory)
+  visible for at least ``min_visible_s``, the graph objects with a position (``position_xyz``
+  or a placement) within ``max(min_reach_m, half its largest side)`` of it. ``found``: at least
+  one; ``duplicated``: two or more. ``nodes_per_found_object`` is the mean count over the found
+  ones, ``duplicated_share`` the share of found objects with duplicates.
+- **Timelines**: for the nearest of those nodes, ``|first_seen_s − first visible|`` and
+  ``|last_seen_s − last visible|``; median and 90th percentile.
+- **Events**: for every ``removed`` and ``moved`` event, the memory as it stands at the end of
+  the recording (:meth:`SceneGraph.at`; the simulator's robot passes every room again after
+  its events). A graph object *can be* the event's object when its largest side is within a
+  factor ``size_factor`` of the ground truth's (a mug is not the table it stood on); it is
+  *present* at a position when one of its placements (or, with no placements, its position)
+  lies within the object's reach of it, started by then, and is not marked gone
+  (``absent_since_s``). A removal is *known* when no such object is present at the removed
+  object's place; a move when none is present at its old place and one is at its new place.
+
+Nothing here imports the CLI.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
+from daaam_cli.errors import InputError
+from daaam_cli.evaluate.memory import GroundTruthObject
+
+EVENT_TYPES = ("removed", "moved")
+
+
+def load_events(path: Path) -> tuple[list[dict[str, Any]], float | None]:
+    """(the ``removed`` and ``moved`` events in time order, the recording's ``duration_s``, None
+    when the file has none) of a simulator ``ground_truth.json``."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"ground-truth file '{path}' cannot be read: {exc}") from None
+    events = []
+    for k, ev in enumerate(doc.get("events") or []):
+        if not isinstance(ev, dict) or ev.get("type") not in EVENT_TYPES:
+            continue
+        where = "position_xyz" if ev["type"] == "removed" else "from_xyz"
+        try:
+            events.append({**ev, "t_s": float(ev["t_s"]), where: [float(x) for x in ev[where]]})
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"ground-truth file '{path}': events[{k}] ({ev['type']}) needs t_s and {where}") from None
+    duration = doc.get("duration_s")
+    if duration is not None and not isinstance(duration, (int, float)):
+        raise InputError(f"ground-truth file '{path}': 'duration_s' is not a number")
+    return sorted(events, key=lambda e: e["t_s"]), None if duration is None else float(duration)
+
+
+def _positions(o: ObjectNode) -> np.ndarray:
+    """(N, 3): the object's position and the positions of its placements."""
+    return np.stack([np.asarray(o.position_xyz, np.float64)]
+                    + [np.asarray(p.position_xyz, np.float64) for p in o.placements])
+
+
+def present_at(o: ObjectNode, xyz: np.ndarray, t_s: float, radius_m: float) -> bool:
+    """Whether the memory shows ``o`` at ``xyz`` at ``t_s`` (see the module docstring)."""
+    if o.dynamic:
+        return False
+    xyz = np.asarray(xyz, np.float64)
+    if not o.placements:
+        return o.first_seen_s <= t_s and float(np.linalg.norm(np.asarray(o.position_xyz) - xyz)) <= radius_m
+    for p in o.placements:
+        gone = getattr(p, "absent_since_s", None)
+        if (p.start_s <= t_s and (gone is None or t_s < gone)
+                and float(np.linalg.norm(np.asarray(p.position_xyz) - xyz)) <= radius_m):
+            return True
+    return False
+
+
+def _p90(values: list[float]) -> float | None:
+    return float(np.percentile(values, 90)) if values else None
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+def _largest_side(o: ObjectNode) -> float:
+    return float(np.max(np.asarray(o.bbox_max_xyz, np.float64) - np.asarray(o.bbox_min_xyz, np.float64)))
+
+
+def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], events: Sequence[dict[str, Any]],
+                     end_s: float, *, min_visible_s: float = 1.0, min_reach_m: float = 0.3,
+                     size_factor: float = 2.5) -> dict[str, Any]:
+    """Nodes per object, timeline errors and event knowledge (see the module docstring)."""
+    objects = [o for o in graph.objects if not o.dynamic]
+    positions = [_positions(o) for o in objects]
+
+    def reach_of(g: GroundTruthObject | None) -> float:
+        return max(min_reach_m, 0.5 * float(np.max(g.size_xyz))) if g is not None and g.size_xyz is not None \
+            else min_reach_m
+
+    static = [g for g in gt_objects
+              if g.visible_s >= min_visible_s and not len(g.trajectory) and len(g.placements_xyz) == 1]
+    rows, counts, first_err, last_err = [], [], [], []
+    for g in static:
+        xyz = g.placements_xyz[0]
+        reach = reach_of(g)
+        dist = np.array([float(np.linalg.norm(p - xyz, axis=1).min()) for p in positions]) if objects else np.zeros(0)
+        near = np.flatnonzero(dist <= reach)
+        row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "nodes": int(near.size),
+                               "graph_ids": sorted(objects[k].id for k in near)}
+        if near.size:
+            counts.append(int(near.size))
+            o = objects[int(near[np.argmin(dist[near])])]
+            if g.first_visible_s is not None and g.last_visible_s is not None:
+                first_err.append(abs(o.first_seen_s - g.first_visible_s))
+                last_err.append(abs(o.last_seen_s - g.last_visible_s))
+                row.update(first_seen_error_s=round(first_err[-1], 3), last_seen_error_s=round(last_err[-1], 3))
+        rows.append(row)
+
+    at_end = graph.at(end_s)
+    by_id = {g.id: g for g in gt_objects}
+    event_rows = []
+    for ev in events:
+        g = by_id.get(ev.get("object_id"))
+        reach = reach_of(g)
+        side = float(np.max(g.size_xyz)) if g is not None and g.size_xyz is not None else None
+        def fits(o: ObjectNode, side: float | None = side) -> bool:
+            return side is None or side / size_factor <= _largest_side(o) <= side * size_factor
+
+        could_be = [o for o in at_end.objects if fits(o)]
+        old = np.asarray(ev["position_xyz"] if ev["type"] == "removed" else ev["from_xyz"], np.float64)
+        still = [o.id for o in could_be if present_at(o, old, end_s, reach)]
+        before = [o.id for o in graph.at(ev["t_s"]).objects if fits(o) and present_at(o, old, ev["t_s"], reach)]
+        row: dict[str, Any] = {"type": ev["type"], "t_s": ev["t_s"], "object_id": ev.get("object_id"),
+                               "remembered_before": before, "present_at_old_place": still}
+        known: bool | None = not still
+        if ev["type"] == "moved":
+            new = [o.id for o in could_be if present_at(o, np.asarray(ev["to_xyz"], np.float64), end_s, reach)]
+            row["present_at_new_place"] = new
+            known = known and bool(new)
+        row["known"] = known if before else None  # never in memory: nothing to know
+        event_rows.append(row)
+
+    found = len(counts)
+    duplicated = sum(1 for c in counts if c >= 2)
+    return {
+        "static_objects": len(static), "found": found, "duplicated": duplicated,
+        "duplicated_share": duplicated / found if found else None,
+        "nodes_per_found_object": float(np.mean(counts)) if counts else None,
+        "first_seen_error_median_s": _median(first_err), "first_seen_error_p90_s": _p90(first_err),
+        "last_seen_error_median_s": _median(last_err), "last_seen_error_p90_s": _p90(last_err),
+        "events": len(event_rows), "events_known": sum(1 for r in event_rows if r["known"]),
+        "events_never_remembered": sum(1 for r in event_rows if r["known"] is None),
+        "evaluated_at_s": end_s, "objects": rows, "event_rows": event_rows,
+    }

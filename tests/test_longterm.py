@@ -7,10 +7,12 @@ import json
 
 import numpy as np
 
+from daaam_cli.core.classes import ClassVoteParams
 from daaam_cli.core.scene_graph import ObjectNode, Placement, SceneGraph
 from daaam_cli.evaluate.longterm import load_events, longterm_metrics, present_at
 from daaam_cli.evaluate.memory import GroundTruthObject
 from daaam_cli.mapping.views import DepthView, first_seen_empty
+from daaam_cli.optimize.reconcile import ReconcileParams
 from daaam_cli.query.tools import object_record
 
 K = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
@@ -132,3 +134,68 @@ def test_longterm_metrics_by_hand(tmp_path):
     gt_file = tmp_path / "gt.json"
     gt_file.write_text(json.dumps({"duration_s": 20.0, "events": events + [{"type": "walk", "start_s": 1.0}]}))
     assert load_events(gt_file) == (events, 20.0)
+
+
+def _surface_fragment(fid, points, frames, feature, rgb=(200, 40, 40), classes=None):
+    from daaam_cli.optimize.reconcile import FragmentRecord
+
+    pts = np.asarray(points, float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return FragmentRecord(fid, (lo + hi) / 2, lo, hi, np.asarray(frames), np.asarray(feature, float),
+                          descriptions=[(f"look {fid}", float(frames[0]), float(frames[-1]))],
+                          timeline=[(float(frames[0]), float(frames[-1]))], first_seen_s=float(frames[0]),
+                          last_seen_s=float(frames[-1]), num_observations=len(frames),
+                          points_xyz=pts, points_rgb=np.tile(np.asarray(rgb, np.uint8), (len(pts), 1)),
+                          class_weights=dict(classes or {}))
+
+
+def _box_surface(centre, size=(0.3, 0.2, 0.25), step=0.02, faces=("front", "top", "side")):
+    """Points on some faces of a box: a partial view of it."""
+    c, s = np.asarray(centre, float), np.asarray(size, float)
+    u = np.arange(-0.5, 0.5 + 1e-9, step / s.min())
+    g = np.array(np.meshgrid(u, u)).reshape(2, -1).T
+    out = []
+    if "front" in faces:
+        out.append(np.c_[g[:, 0] * s[0], np.full(len(g), -s[1] / 2), g[:, 1] * s[2]])
+    if "back" in faces:
+        out.append(np.c_[g[:, 0] * s[0], np.full(len(g), s[1] / 2), g[:, 1] * s[2]])
+    if "top" in faces:
+        out.append(np.c_[g[:, 0] * s[0], g[:, 1] * s[1], np.full(len(g), s[2] / 2)])
+    if "side" in faces:
+        out.append(np.c_[np.full(len(g), s[0] / 2), g[:, 0] * s[1], g[:, 1] * s[2]])
+    return np.unique(np.round(np.concatenate(out) / 0.02) * 0.02, axis=0) + c
+
+
+def test_a_revisit_after_a_long_gap_joins_the_old_node_and_look_alikes_stay_two():
+    from daaam_cli.optimize.reconcile import reconcile
+
+    first = _surface_fragment(0, _box_surface([1, 0, 0.9]), [10, 11, 12], [1.0, 0.0, 0.0])
+    # 20 minutes later, from another side, with a description that does not agree (cosine 0.1)
+    again = _surface_fragment(1, _box_surface([1.005, 0, 0.9], faces=("top", "side", "back")), [12000, 12001],
+                              [0.1, 0.995, 0.0])
+    merged = reconcile([first, again])
+    assert len(merged) == 1 and merged[0].timeline == [(10.0, 12.0), (12000.0, 12001.0)]
+    # a look-alike beside it (same colour, same shape, 35 cm away) shares no points: two objects
+    twin = _surface_fragment(2, _box_surface([1.35, 0, 0.9]), [12000, 12001], [1.0, 0.0, 0.0])
+    assert len(reconcile([first, twin])) == 2
+    # another colour at the same place (something else put there) stays apart
+    other = _surface_fragment(3, _box_surface([1.0, 0, 0.9], faces=("top", "side", "back")), [12000, 12001],
+                              [0.1, 0.995, 0.0], rgb=(40, 40, 200))
+    assert len(reconcile([first, other])) == 2
+    # two tracks of one surface in the same frames (co-visible duplicates) join
+    dup = _surface_fragment(4, _box_surface([1.0, 0.005, 0.9], faces=("front", "top")), [10, 11, 12],
+                            [0.2, 0.98, 0.0])
+    assert len(reconcile([first, dup])) == 1
+    # a magazine lying on a table top: it lies on the table's surface but covers a sliver of it
+    top = np.c_[np.array(np.meshgrid(np.arange(0, 1.2, 0.02), np.arange(0, 0.8, 0.02))).reshape(2, -1).T,
+                np.full(60 * 40, 0.75)]
+    table = _surface_fragment(5, top, [10, 11, 12], [0.0, 0.0, 1.0], rgb=(200, 60, 50))
+    magazine = _surface_fragment(6, top[(top[:, 0] < 0.3) & (top[:, 1] < 0.2)] + [0, 0, 0.01], [10, 11],
+                                 [0.0, 0.0, 1.0], rgb=(200, 60, 50))
+    assert len(reconcile([table, magazine], ReconcileParams(part_min_attached_fraction=0))) == 2
+    # confident different classes never join
+    cup = _surface_fragment(7, _box_surface([1.0, 0, 0.9]), [12000], [1.0, 0.0, 0.0], classes={"cup": 3.0})
+    bowl = _surface_fragment(8, _box_surface([1.0, 0, 0.9]), [10], [1.0, 0.0, 0.0], classes={"bowl": 3.0})
+    assert len(reconcile([cup, bowl], class_params=ClassVoteParams())) == 2
+    # the merge can be switched off
+    assert len(reconcile([first, again], ReconcileParams(twin_min_overlap=0))) == 2

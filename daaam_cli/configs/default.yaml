@@ -651,6 +651,16 @@ optimize:
     # Fragments whose votes name the same class merge with a feature cosine this much below
     # min_cosine.
     same_class_cosine_relief: 0.15
+    # Surface twins (one surface tracked twice: seen again after a gap, or by two tracks at once): at
+    # least this share of the smaller fragment's points lie within part_attach_distance_m of the
+    # other's points (0 disables the twin merge) ...
+    twin_min_overlap: 0.6
+    # ... and at least this share of the larger one's lie within it of the smaller's (it is not a
+    # piece of a larger surface: a magazine lying on a table covers a sliver of it) ...
+    twin_min_overlap_larger: 0.25
+    # ... their mean chromaticities differ by at most this, and their sizes agree within
+    # max_size_ratio; the descriptions may differ (two looks from two sides), their classes may not.
+    twin_max_chroma_diff: 0.04
     # Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent is this
     # close; at least half of them must, metres.
     leg_attach_m: 0.05

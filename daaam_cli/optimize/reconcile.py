@@ -29,7 +29,13 @@ and feature are the fragments' weighted by surface (points), its current descrip
 latest of its largest recent fragment.
 
 With the floor known, a *support* merge also joins legs to what they hold up (see
-:func:`support_parents`).
+:func:`support_parents`). A *twin* merge joins two fragments that are one surface tracked
+twice (:func:`surface_twins`): their points coincide both ways, their sizes and colours agree,
+whatever their descriptions say and whether or not they were seen together. This is what keeps
+an object one node across revisits: the robot comes back after minutes, a new track starts on
+the same surface, its description differs with the viewpoint, but its points lie where the old
+ones were. Two look-alike objects side by side do not share points, and an object moved away
+leaves its old fragment where it was.
 
 Classes (the detector's votes, :mod:`daaam_cli.core.classes`): two fragments or groups
 whose votes name different classes never merge, by any of the merges above; when they name
@@ -123,6 +129,16 @@ class ReconcileParams:
         "the same frames, when this share of the smaller one's box lies inside the other's (0: off)."))
     same_class_cosine_relief: float = field(default=0.15, metadata=doc(
         "Fragments whose votes name the same class merge with a feature cosine this much below min_cosine."))
+    twin_min_overlap: float = field(default=0.6, metadata=doc(
+        "Surface twins (one surface tracked twice: seen again after a gap, or by two tracks at once): "
+        "at least this share of the smaller fragment's points lie within part_attach_distance_m of "
+        "the other's points (0 disables the twin merge) ..."))
+    twin_min_overlap_larger: float = field(default=0.25, metadata=doc(
+        "... and at least this share of the larger one's lie within it of the smaller's (it is not "
+        "a piece of a larger surface: a magazine lying on a table covers a sliver of it) ..."))
+    twin_max_chroma_diff: float = field(default=0.04, metadata=doc(
+        "... their mean chromaticities differ by at most this, and their sizes agree within max_size_ratio; "
+        "the descriptions may differ (two looks from two sides), their classes may not."))
     leg_attach_m: float = field(default=0.05, metadata=doc(
         "Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent "
         "is this close; at least half of them must, metres."))
@@ -291,6 +307,51 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     return parents
 
 
+def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
+                  cp: ClassVoteParams | None = None) -> list[tuple[int, int]]:
+    """Pairs (indices) of static fragments that are one surface tracked twice: their points
+    coincide (``twin_min_overlap`` of the smaller's, ``twin_min_overlap_larger`` of the larger's,
+    within ``part_attach_distance_m``), their sizes agree (``max_size_ratio``), their colours too
+    (``twin_max_chroma_diff``) and their classes do not conflict. Seen in the same frames or not:
+    a revisit after a long gap, or two tracks of one table top."""
+    from scipy.spatial import cKDTree
+
+    if p.twin_min_overlap <= 0:
+        return []
+    usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
+              and len(f.points_xyz) >= 10]
+    if len(usable) < 2:
+        return []
+    margin = p.part_attach_distance_m
+    lo = np.stack([fragments[k].bbox_min_xyz for k in usable]) - margin
+    hi = np.stack([fragments[k].bbox_max_xyz for k in usable]) + margin
+    side = np.clip(hi - lo - 2 * margin, 1e-3, None).max(axis=1)
+    touching = (np.minimum(hi[:, None], hi[None]) > np.maximum(lo[:, None], lo[None])).all(axis=2)
+    ratio = np.maximum(side[:, None] / side[None], side[None] / side[:, None])
+    chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
+    trees: dict[int, Any] = {}
+
+    def share_near(a: int, b: int) -> float:  # share of a's points within the attach distance of b's
+        if b not in trees:
+            trees[b] = cKDTree(np.asarray(fragments[b].points_xyz, dtype=np.float64))
+        d, _ = trees[b].query(np.asarray(fragments[a].points_xyz, dtype=np.float64), distance_upper_bound=margin)
+        return float(np.isfinite(d).mean())
+
+    pairs = []
+    for ia, ib in zip(*np.nonzero(np.triu(touching & (ratio <= p.max_size_ratio), k=1)), strict=True):
+        a, b = usable[ia], usable[ib]
+        fa, fb = fragments[a], fragments[b]
+        ca, cb = chroma[a], chroma[b]
+        if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.twin_max_chroma_diff:
+            continue
+        if _class_conflict(fa, fb, cp):
+            continue
+        small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
+        if share_near(small, large) >= p.twin_min_overlap and share_near(large, small) >= p.twin_min_overlap_larger:
+            pairs.append((a, b))
+    return pairs
+
+
 def classes_conflict(wa: dict[str, float], wb: dict[str, float], cp: ClassVoteParams | None) -> bool:
     """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)."""
     ca, cb = class_name_of(wa, cp), class_name_of(wb, cp)
@@ -448,6 +509,10 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         ra, rb = find(a), find(b)
         if ra != rb and not conflict(ra, rb):
             join(ra, rb)
+    for a, b in surface_twins(fragments, p, class_params):  # one surface tracked twice: co-visibility allowed
+        ra, rb = find(a), find(b)
+        if ra != rb and not conflict(ra, rb):
+            join(max(ra, rb), min(ra, rb))
 
     heap: list[tuple[float, int, int]] = []
     for i, j in sorted(tree.query_pairs(radius)):

@@ -658,6 +658,10 @@ optimize:
     # ... and at least this share of the larger one's lie within it of the smaller's (it is not a
     # piece of a larger surface: a magazine lying on a table covers a sliver of it) ...
     twin_min_overlap_larger: 0.25
+    # Twin merge: the joined groups' box is at most this many times the smaller group's largest side
+    # (two looks at one surface are of a size; a leaky blob over a row of cupboards does not swallow
+    # the chair it touched).
+    twin_max_growth: 1.5
     # ... their mean chromaticities differ by at most this, and their sizes agree within
     # max_size_ratio; the descriptions may differ (two looks from two sides), their classes may not.
     twin_max_chroma_diff: 0.04

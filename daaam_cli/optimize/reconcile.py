@@ -136,6 +136,10 @@ class ReconcileParams:
     twin_min_overlap_larger: float = field(default=0.25, metadata=doc(
         "... and at least this share of the larger one's lie within it of the smaller's (it is not "
         "a piece of a larger surface: a magazine lying on a table covers a sliver of it) ..."))
+    twin_max_growth: float = field(default=1.5, metadata=doc(
+        "Twin merge: the joined groups' box is at most this many times the smaller group's largest side "
+        "(two looks at one surface are of a size; a leaky blob over a row of cupboards does not swallow the "
+        "chair it touched)."))
     twin_max_chroma_diff: float = field(default=0.04, metadata=doc(
         "... their mean chromaticities differ by at most this, and their sizes agree within max_size_ratio; "
         "the descriptions may differ (two looks from two sides), their classes may not."))
@@ -509,10 +513,18 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         ra, rb = find(a), find(b)
         if ra != rb and not conflict(ra, rb):
             join(ra, rb)
+    def group_box(r: int) -> tuple[np.ndarray, np.ndarray]:
+        return (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
+                np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0))
+
     for a, b in surface_twins(fragments, p, class_params):  # one surface tracked twice: co-visibility allowed
         ra, rb = find(a), find(b)
-        if ra != rb and not conflict(ra, rb):
-            join(max(ra, rb), min(ra, rb))
+        if ra == rb or conflict(ra, rb):
+            continue
+        (amin, amax), (bmin, bmax) = group_box(ra), group_box(rb)
+        smaller = min(float((amax - amin).max()), float((bmax - bmin).max()))
+        if float((np.maximum(amax, bmax) - np.minimum(amin, bmin)).max()) <= p.twin_max_growth * smaller:
+            join(max(ra, rb), min(ra, rb))  # twins are of a size: no blob swallows what it leaked onto
 
     heap: list[tuple[float, int, int]] = []
     for i, j in sorted(tree.query_pairs(radius)):

@@ -62,6 +62,8 @@ EXPECTED = {
     # first seen |2.5-2| |8-8| |1-1| |12-12|; last seen |19-20| |9-9.5| |18-18| |14-14|
     "first_seen_error_median_s": 0.0, "first_seen_error_mean_s": 0.125,
     "last_seen_error_median_s": 0.25, "last_seen_error_mean_s": 0.375,
+    # 90th percentiles (linear): first [0, 0, 0, 0.5] → 0.35; last [0, 0, 0.5, 1] → 0.85
+    "first_seen_error_p90_s": 0.35, "last_seen_error_p90_s": 0.85,
     # mug: 2 graph descriptions vs 1 ✗, chair ✓, plant ✓, person ✓, lamp 0 vs 1 ✗
     "counting_accuracy": 3 / 5, "counting_mean_abs_error": 2 / 5,
     "num_gt_objects": 6, "num_gt_considered": 5, "num_graph_objects": 6, "num_matched": 4,

@@ -13,7 +13,8 @@ Protocol (``daaam eval memory``):
 - **recall** = matched / considered ground-truth objects; **precision** = matched / graph
   objects.
 - **position error** (m): the matched distances; **first/last-seen error** (s):
-  ``|first_seen_s − first visible|``, ``|last_seen_s − last visible|`` of matched pairs.
+  ``|first_seen_s − first visible|``, ``|last_seen_s − last visible|`` of matched pairs
+  (median, mean and 90th percentile).
 - **counting** per class of the considered objects: a graph object counts as the class its
   detector ``class_name`` names (the simulator's classes map to COCO names where one exists:
   mug → cup, table → dining table, sofa → couch, monitor → tv, ...; :data:`SIM_TO_COCO`);
@@ -195,8 +196,11 @@ def head_class(description: str, classes: Sequence[str]) -> str | None:
 
 
 def _stat(values: list[float], fn: str) -> float | None:
+    """``median``, ``mean`` or ``p90`` (90th percentile) of ``values``; None when there are none."""
     if not values:
         return None
+    if fn == "p90":
+        return float(np.percentile(values, 90))
     return float(np.median(values)) if fn == "median" else math.fsum(values) / len(values)
 
 
@@ -289,6 +293,7 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
         "position_error_median_m": _stat(pos_err, "median"), "position_error_mean_m": _stat(pos_err, "mean"),
         "first_seen_error_median_s": _stat(first_err, "median"), "first_seen_error_mean_s": _stat(first_err, "mean"),
         "last_seen_error_median_s": _stat(last_err, "median"), "last_seen_error_mean_s": _stat(last_err, "mean"),
+        "first_seen_error_p90_s": _stat(first_err, "p90"), "last_seen_error_p90_s": _stat(last_err, "p90"),
         "colour_accuracy": (sum(colour_hits) / len(colour_hits)) if colour_hits else None,
         "size_error_median_m": _stat(size_err, "median"),
         "objects_with_class": sum(1 for o in objects if o.class_name),

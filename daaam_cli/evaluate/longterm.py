@@ -33,7 +33,7 @@ import numpy as np
 
 from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
 from daaam_cli.errors import InputError
-from daaam_cli.evaluate.memory import GroundTruthObject
+from daaam_cli.evaluate.memory import GroundTruthObject, stat_of
 
 EVENT_TYPES = ("removed", "moved")
 
@@ -73,20 +73,8 @@ def present_at(o: ObjectNode, xyz: np.ndarray, t_s: float, radius_m: float) -> b
     xyz = np.asarray(xyz, np.float64)
     if not o.placements:
         return o.first_seen_s <= t_s and float(np.linalg.norm(np.asarray(o.position_xyz) - xyz)) <= radius_m
-    for p in o.placements:
-        gone = getattr(p, "absent_since_s", None)
-        if (p.start_s <= t_s and (gone is None or t_s < gone)
-                and float(np.linalg.norm(np.asarray(p.position_xyz) - xyz)) <= radius_m):
-            return True
-    return False
-
-
-def _p90(values: list[float]) -> float | None:
-    return float(np.percentile(values, 90)) if values else None
-
-
-def _median(values: list[float]) -> float | None:
-    return float(np.median(values)) if values else None
+    return any(p.present_at(t_s) and float(np.linalg.norm(np.asarray(p.position_xyz) - xyz)) <= radius_m
+               for p in o.placements)
 
 
 def _largest_side(o: ObjectNode) -> float:
@@ -153,8 +141,8 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
         "static_objects": len(static), "found": found, "duplicated": duplicated,
         "duplicated_share": duplicated / found if found else None,
         "nodes_per_found_object": float(np.mean(counts)) if counts else None,
-        "first_seen_error_median_s": _median(first_err), "first_seen_error_p90_s": _p90(first_err),
-        "last_seen_error_median_s": _median(last_err), "last_seen_error_p90_s": _p90(last_err),
+        "first_seen_error_median_s": stat_of(first_err, "median"), "first_seen_error_p90_s": stat_of(first_err, "p90"),
+        "last_seen_error_median_s": stat_of(last_err, "median"), "last_seen_error_p90_s": stat_of(last_err, "p90"),
         "events": len(event_rows), "events_known": sum(1 for r in event_rows if r["known"]),
         "events_never_remembered": sum(1 for r in event_rows if r["known"] is None),
         "evaluated_at_s": end_s, "objects": rows, "event_rows": event_rows,

@@ -195,7 +195,7 @@ def head_class(description: str, classes: Sequence[str]) -> str | None:
     return None if best is None else best[2]
 
 
-def _stat(values: list[float], fn: str) -> float | None:
+def stat_of(values: list[float], fn: str) -> float | None:
     """``median``, ``mean`` or ``p90`` (90th percentile) of ``values``; None when there are none."""
     if not values:
         return None
@@ -290,17 +290,17 @@ def evaluate_memory(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject], 
         0.0 if recall is not None and precision is not None else None)
     metrics: dict[str, Any] = {
         "recall": recall, "precision": precision, "f1": f1,
-        "position_error_median_m": _stat(pos_err, "median"), "position_error_mean_m": _stat(pos_err, "mean"),
-        "first_seen_error_median_s": _stat(first_err, "median"), "first_seen_error_mean_s": _stat(first_err, "mean"),
-        "last_seen_error_median_s": _stat(last_err, "median"), "last_seen_error_mean_s": _stat(last_err, "mean"),
-        "first_seen_error_p90_s": _stat(first_err, "p90"), "last_seen_error_p90_s": _stat(last_err, "p90"),
+        "position_error_median_m": stat_of(pos_err, "median"), "position_error_mean_m": stat_of(pos_err, "mean"),
+        "first_seen_error_median_s": stat_of(first_err, "median"), "first_seen_error_mean_s": stat_of(first_err, "mean"),
+        "last_seen_error_median_s": stat_of(last_err, "median"), "last_seen_error_mean_s": stat_of(last_err, "mean"),
+        "first_seen_error_p90_s": stat_of(first_err, "p90"), "last_seen_error_p90_s": stat_of(last_err, "p90"),
         "colour_accuracy": (sum(colour_hits) / len(colour_hits)) if colour_hits else None,
-        "size_error_median_m": _stat(size_err, "median"),
+        "size_error_median_m": stat_of(size_err, "median"),
         "objects_with_class": sum(1 for o in objects if o.class_name),
         "objects_with_class_share": (sum(1 for o in objects if o.class_name) / n_graph) if n_graph else None,
         "class_accuracy": (sum(class_hits) / len(class_hits)) if class_hits else None,
         "counting_accuracy": (sum(1 for c in counting.values() if c["correct"]) / len(counting)) if counting else None,
-        "counting_mean_abs_error": _stat([float(c["abs_error"]) for c in counting.values()], "mean"),
+        "counting_mean_abs_error": stat_of([float(c["abs_error"]) for c in counting.values()], "mean"),
         **{f"retrieval_top{k}": retrieval[f"top{k}"] for k in retrieval_k},
         **{f"retrieval_top{k}_matched": retrieval_matched[f"top{k}"] for k in retrieval_k},
         "num_gt_objects": len(gt_objects), "num_gt_considered": n_gt, "num_graph_objects": n_graph,

@@ -33,6 +33,7 @@ import numpy as np
 from daaam_cli.core.classes import ClassVote, box_pixels, mask_box_shares, mask_votes
 from daaam_cli.core.config_fields import doc
 from daaam_cli.mapping.segment import Segment
+from daaam_cli.mapping.track import box_iou
 from daaam_cli.models.config import DetectorConfig
 
 
@@ -73,15 +74,6 @@ class MapDetectorConfig(DetectorConfig):
     min_area_px: int = field(default=150, metadata=doc("Parts smaller than this (pixels) are not kept apart."))
     vote_min_overlap: float = field(default=0.2, metadata=doc(
         "A tracked mask votes for a box when (mask share inside) × (box share covered) is at least this."))
-
-
-def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, M) IoU of (N, 4) and (M, 4) boxes (x0, y0, x1, y1)."""
-    a, b = np.asarray(a, np.float64).reshape(-1, 4), np.asarray(b, np.float64).reshape(-1, 4)
-    lo, hi = np.maximum(a[:, None, :2], b[None, :, :2]), np.minimum(a[:, None, 2:], b[None, :, 2:])
-    inter = np.clip(hi - lo, 0, None).prod(-1)
-    area_a, area_b = np.clip(a[:, 2:] - a[:, :2], 0, None).prod(-1), np.clip(b[:, 2:] - b[:, :2], 0, None).prod(-1)
-    return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
 
 
 def sure_detections(boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
@@ -219,11 +211,12 @@ def guide_segments(segments: list[Segment], rgb: np.ndarray, boxes_xyxy: np.ndar
             out.append(Segment.from_mask(part, seg.score, seg.class_hint, seg.gt_id))
             mask = rest
         out.append(seg if mask is seg.mask else Segment.from_mask(mask, seg.score, seg.class_hint, seg.gt_id))
-    if depth_m is not None and cfg.seed_max_claimed > 0:
+    small = [b for b in boxes if (b[2] - b[0]) * (b[3] - b[1]) <= cfg.seed_max_box_share * h * w]
+    if depth_m is not None and cfg.seed_max_claimed > 0 and small:
         claimed = np.zeros((h, w), bool)
         for seg in out:
             claimed |= seg.mask
-        for box in sorted(boxes, key=lambda b: (b[2] - b[0]) * (b[3] - b[1])):  # the smaller boxes first
+        for box in sorted(small, key=lambda b: (b[2] - b[0]) * (b[3] - b[1])):  # the smaller boxes first
             part = seed_segment(claimed, depth_m, box, cfg)
             if part is not None:
                 counts["seeded"] += 1
@@ -238,18 +231,21 @@ def box_groups(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: 
     box its mask overlaps best ((share inside) × (box share covered)), when at least ``min_inside``
     of the mask lies inside it and the mask covers at least ``min_cover`` of it (a mug on the
     table is in the table's box, but overlaps its own cup box better)."""
-    members = _box_members(masks, boxes_xyxy, min_inside, min_cover)
+    members = box_members(masks, boxes_xyxy, min_inside, min_cover)
     return [(int(class_ids[k]), tids) for k, tids in members.items()]
 
 
 def group_votes(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids: np.ndarray, scores: np.ndarray,
-                min_inside: float, min_overlap: float,
-                valid: np.ndarray | None = None) -> list[tuple[int, ClassVote]]:
+                min_inside: float, min_overlap: float, valid: np.ndarray | None = None,
+                members: dict[int, list[int]] | None = None) -> list[tuple[int, ClassVote]]:
     """(track id, vote) of the tracks in each box's group (:func:`box_groups`) whose own masks
     do not vote for that box: the union of the group's masks votes, and each member gets its
-    share of the union's area of that vote."""
+    share of the union's area of that vote. ``members``: the groups (:func:`box_members`), when
+    already known."""
     out = []
-    for k, tids in _box_members(masks, boxes_xyxy, min_inside).items():
+    if members is None:
+        members = box_members(masks, boxes_xyxy, min_inside)
+    for k, tids in members.items():
         box = np.asarray(boxes_xyxy)[k:k + 1]
         own = {t for t in tids if mask_votes(masks[t], box, class_ids[k:k + 1], scores[k:k + 1], min_overlap, valid)}
         union = np.zeros_like(masks[tids[0]])
@@ -264,7 +260,7 @@ def group_votes(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, class_ids:
     return out
 
 
-def _box_members(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, min_inside: float,
+def box_members(masks: dict[int, np.ndarray], boxes_xyxy: np.ndarray, min_inside: float,
                  min_cover: float = 0.05) -> dict[int, list[int]]:
     """box index → the track ids of its group (two or more), as :func:`box_groups` assigns them."""
     boxes = np.asarray(boxes_xyxy)

@@ -18,7 +18,7 @@ import numpy as np
 from daaam_cli.core.classes import mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
-from daaam_cli.mapping.detections import box_groups, group_votes, guide_segments, sure_detections
+from daaam_cli.mapping.detections import box_members, group_votes, guide_segments, sure_detections
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
@@ -222,10 +222,12 @@ class MapStep:
                 self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
         sure = self._last_sure  # the boxes that guided this frame's segments (dets are this frame's)
         boxes, class_ids, scores = dets.boxes_xyxy[sure], dets.class_ids[sure], dets.scores[sure]
-        for tid, v in group_votes(masks, boxes, class_ids, scores, dc.group_min_inside, dc.vote_min_overlap, valid):
+        groups = box_members(masks, boxes, dc.group_min_inside)
+        for tid, v in group_votes(masks, boxes, class_ids, scores, dc.group_min_inside, dc.vote_min_overlap, valid,
+                                  members=groups):
             self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
-        for cid, members in box_groups(masks, boxes, class_ids, dc.group_min_inside):
-            self.box_groups.append((frame_index, cid, members))
+        for k, members in groups.items():
+            self.box_groups.append((frame_index, int(class_ids[k]), members))
 
     def _fold_duplicates(self) -> None:
         """Tracks the tracker merged as duplicates of one object: move their observations over."""

@@ -330,8 +330,6 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable]) - margin
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable]) + margin
     side = np.clip(hi - lo - 2 * margin, 1e-3, None).max(axis=1)
-    touching = (np.minimum(hi[:, None], hi[None]) > np.maximum(lo[:, None], lo[None])).all(axis=2)
-    ratio = np.maximum(side[:, None] / side[None], side[None] / side[:, None])
     chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
     trees: dict[int, Any] = {}
 
@@ -341,8 +339,13 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
         d, _ = trees[b].query(np.asarray(fragments[a].points_xyz, dtype=np.float64), distance_upper_bound=margin)
         return float(np.isfinite(d).mean())
 
+    candidates = []
+    for ia in range(len(usable) - 1):  # row by row: memory stays linear in the number of fragments
+        touching = (np.minimum(hi[ia], hi[ia + 1:]) > np.maximum(lo[ia], lo[ia + 1:])).all(axis=1)
+        ratio = np.maximum(side[ia] / side[ia + 1:], side[ia + 1:] / side[ia])
+        candidates.extend((ia, ia + 1 + int(j)) for j in np.flatnonzero(touching & (ratio <= p.max_size_ratio)))
     pairs = []
-    for ia, ib in zip(*np.nonzero(np.triu(touching & (ratio <= p.max_size_ratio), k=1)), strict=True):
+    for ia, ib in candidates:
         a, b = usable[ia], usable[ib]
         fa, fb = fragments[a], fragments[b]
         ca, cb = chroma[a], chroma[b]

@@ -109,7 +109,10 @@ def _build(cls: type, values: dict[str, Any], path: str) -> Any:
             hint = f"; did you mean '{close[0]}'?" if close else f"; known keys: {', '.join(fields)}"
             raise ConfigError(f"unknown config key '{where}'{hint}")
         kwargs[key] = _coerce(value, hints[key], where)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # a section's own checks (__post_init__) are config errors too
+        raise ConfigError(f"config: {exc}") from None
 
 
 def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:

@@ -390,6 +390,92 @@ def test_time_limit_of_the_cvxpy_route_still_returns_a_feasible_selection():
     assert result.gap >= 0.0
 
 
+# --------------------------------------------------------------------------- anytime mode
+
+
+def _noisy(n: int, m: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Runs of 5–40 frames; quality = 0.3 × per-entry noise + a smooth per-fragment profile."""
+    rng = np.random.default_rng(seed)
+    visible = np.zeros((n, m), dtype=bool)
+    quality = np.zeros((n, m))
+    t = np.arange(n)
+    for j in range(m):
+        run = int(min(rng.integers(5, 41), n))
+        start = int(rng.integers(0, n - run + 1))
+        visible[start : start + run, j] = True
+        profile = 0.7 * np.exp(-0.5 * ((t - rng.uniform(start, start + run)) / rng.uniform(3.0, 20.0)) ** 2)
+        quality[:, j] = profile + 0.3 * rng.random(n)
+    return visible, quality
+
+
+def test_anytime_bounds_hold_against_brute_force():
+    rng = np.random.default_rng(31)
+    methods: dict[str, int] = {}
+    for _ in range(120):
+        visible, quality = random_instance(rng)
+        result = select_frames(visible, quality, mode="anytime", time_limit_s=0.05)
+        check_feasible(result, visible, quality, 1)
+        _, p = expected_target(visible, quality, 1)
+        optimum = brute_force(visible, quality, p)
+        assert result.bound >= optimum - 1e-7, "the certified bound is an upper bound"
+        assert result.objective <= optimum + 1e-7
+        if result.status == "optimal":
+            assert result.objective == pytest.approx(optimum, abs=1e-6)
+        methods[result.method] = methods.get(result.method, 0) + 1
+    assert "lagrangian" in methods, methods
+
+
+def test_lagrangian_dual_reaches_the_lp_value():
+    from daaam_cli.describe.frame_selection.dual import LagrangianDual
+    from daaam_cli.describe.frame_selection.solver_highs import _FacilityModel
+
+    for seed in range(3):
+        visible, quality = _noisy(40, 60, 70 + seed)
+        q = np.where(visible, quality, 0.0)
+        core = fs._reduce(visible, q, len(greedy_set_cover(visible, q)) + 1)
+        x_lp, lam_lp = _FacilityModel(core).solve_lp(1, 30.0)
+        lp_value, _ = fs._lagrangian_bound(core, lam_lp)  # at the LP duals: the LP optimum
+        optimum = select_frames(visible, quality).objective
+        dual = LagrangianDual(core)
+        first = dual.run(max_iterations=5)
+        assert dual.iterations == 5
+        dual.run()  # goes on from there, to the end of its continuation
+        assert dual.finished and dual.bound <= first
+        assert dual.bound >= lp_value - 1e-6 * abs(lp_value), "no Lagrangian bound beats the LP"
+        assert dual.bound <= lp_value + 2e-3 * abs(lp_value), (dual.bound, lp_value)
+        assert dual.bound >= optimum - 1e-9
+        exact, _ = fs._lagrangian_bound(core, dual.lam)
+        assert exact == pytest.approx(dual.bound, rel=1e-9), "the bound is the exact dual at the returned λ"
+
+
+def test_anytime_selection_is_the_same_whatever_the_budget():
+    visible, quality = _noisy(70, 120, 2)
+    short = select_frames(visible, quality, mode="anytime", time_limit_s=0.02)
+    long = select_frames(visible, quality, mode="anytime", time_limit_s=0.2)
+    check_feasible(short, visible, quality, 1)
+    assert np.array_equal(short.frames, long.frames) and np.array_equal(short.assignment, long.assignment)
+    assert long.gap <= short.gap + 1e-12 or long.status == "optimal"
+    assert long.method == "lagrangian" and long.dual_iterations > 0
+    exact = select_frames(visible, quality, mode="exact")
+    assert long.bound >= exact.objective - 1e-9
+    assert long.objective >= (1 - 1e-3) * exact.objective
+    assert long.gap <= 0.02  # about as good as the LP bound (0.08 % here)
+
+
+def test_selection_config_maps_modes_to_limits():
+    from daaam_cli.configuration import load_config
+    from daaam_cli.describe.config import SelectionConfig
+    from daaam_cli.errors import ConfigError
+
+    assert SelectionConfig().mode == "anytime" and SelectionConfig().limit_s == 0.05
+    assert SelectionConfig(mode="exact").limit_s is None
+    assert SelectionConfig(mode="exact", exact_time_limit_s=3.0).limit_s == 3.0
+    with pytest.raises(ConfigError, match="time_limit_s must be > 0"):
+        load_config(overrides=["describe.selection.time_limit_s=0"])
+    with pytest.raises(ValueError, match="mode"):
+        select_frames(np.ones((2, 2), dtype=bool), np.ones((2, 2)), mode="fast")  # type: ignore[arg-type]
+
+
 def test_highs_banner_stays_out_of_stdout():
     import subprocess
     import sys

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import re
 from pathlib import Path
 
@@ -363,6 +364,49 @@ def test_viewer_export_without_its_extra_says_which(run_dir: Path, daaam, monkey
     assert not (run_dir / layout.EXPORT_DIR / "scene_graph.rrd").exists()
 
 
+def _stage_status(run: Path, stage: str) -> str | None:
+    try:
+        return json.loads((run / layout.RUN_JSON).read_text())["stages"][stage]["status"]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+def test_a_run_killed_mid_stage_and_run_again_ends_with_the_same_graph(run_dir: Path, sim_dir: Path, tmp_path):
+    """SIGKILL while map runs, again while describe runs; the third ``daaam run`` finishes the job
+    and the scene graph is the one of the uninterrupted run, byte for byte (but for its path)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    run = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "daaam_cli", "run", str(sim_dir / "recording.mcap"), "--out", str(run)]
+    for stage in ("map", "describe"):
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 300
+            while _stage_status(run, stage) != "running":
+                assert proc.poll() is None, f"the run ended before {stage} started"
+                assert time.monotonic() < deadline, f"{stage} never started"
+                time.sleep(0.05)
+            time.sleep(0.5)  # well inside the stage
+            assert proc.poll() is None, f"{stage} finished within 0.5 s: the kill would land elsewhere"
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert _stage_status(run, stage) == "running", "the killed stage stays unfinished"
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert re.search(r"ingest\s+up to date", done.stderr), "finished stages are not redone"
+    reference = (run_dir / layout.EXPORT_DIR / "scene_graph.json").read_text()
+    resumed = (run / layout.EXPORT_DIR / "scene_graph.json").read_text()
+    # the same bytes, but for the run folder the graph names as its source
+    assert json.loads(resumed)["metadata"]["source_run"] == str(run)
+    assert resumed.replace(json.dumps(str(run)), "RUN") == reference.replace(json.dumps(str(run_dir)), "RUN")
+
+
 # -- reruns (these rewrite the run directory: keep them after the readers above) --------------
 
 def test_rerun_is_a_no_op_then_force_reruns(run_dir: Path, sim_dir: Path, schema: dict, daaam):
@@ -488,7 +532,8 @@ def test_without_detector_weights_the_run_warns_records_it_and_goes_on(run_dir: 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "no_cache"))
     rc, _, err = daaam("describe", run, "--force")
     assert rc == 0, err
-    assert "no object classes" in err and "daaam models fetch yolox-nano" in err
+    flat = " ".join(err.split())  # the log wraps long lines (here: a temporary path) anywhere
+    assert "no object classes" in flat and "daaam models fetch yolox-nano" in flat
     record = json.loads((run / "run.json").read_text())["stages"]["describe"]["result"]["detector"]
     assert record["ran"] is False and "yolox-nano" in record["reason"]
     rc, _, err = daaam("optimize", run, "--force")

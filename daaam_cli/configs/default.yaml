@@ -467,10 +467,19 @@ describe:
   window_frames: 90
   # ε of eq. (2): frames selected beyond the greedy cover K*.
   slack: 1
-  # Time limit of one window's frame selection, seconds.
-  time_limit_s: 10.0
-  # Frame-selection solver: 'highs' (highspy) or 'cvxpy'.
-  solver: highs
+  # Frame selection per window: anytime (a time budget, certified gap) or exact.
+  selection:
+    # 'anytime': return within time_limit_s with the heuristic selection (the same on any machine) and
+    # the gap a Lagrangian bound certifies for it; 'exact': prove the optimum, however long it takes.
+    mode: anytime
+    # Budget of one window's selection in the anytime mode, seconds (50 ms: what a 10 Hz realtime mode
+    # affords).
+    time_limit_s: 0.05
+    # Time limit of the exact mode, seconds; 0 = none (run to the proof).
+    exact_time_limit_s: 0.0
+    # Frame-selection solver: 'highs' (reductions, bounds, highspy) or 'cvxpy' (the authors' plain
+    # model).
+    solver: highs
   # Weight of the position score in the view quality.
   alpha: 0.5
   # A_min of the size score tanh(area / (10 A_min)).

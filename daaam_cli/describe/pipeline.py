@@ -156,8 +156,9 @@ class DescribeStep:
 
     def window(self, problem: WindowProblem, start_ns: int, end_ns: int) -> FrameSelection:
         """Select frames of one window and queue its fragments for description."""
-        sel = select_frames(problem.visible, problem.quality, slack=self.cfg.slack,
-                            time_limit_s=self.cfg.time_limit_s, solver=self.cfg.solver)  # type: ignore[arg-type]
+        how = self.cfg.selection
+        sel = select_frames(problem.visible, problem.quality, slack=self.cfg.slack, mode=how.mode,
+                            time_limit_s=how.limit_s, solver=how.solver)
         self.windows.append(WindowStats(problem.window_index, len(problem.frame_indices), len(problem.fragment_ids),
                                         sel.k_star, len(sel.frames), sel.status, sel.gap, sel.time_s, sel.method))
         by_frame: dict[int, list[int]] = {}

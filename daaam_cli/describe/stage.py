@@ -110,6 +110,9 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     place_texts = [p.text for p in place_desc]
     place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
     t_emb = time.perf_counter()
+    n_embedded = len(unique) + len(place_texts)
+    embedding = {"texts": len(seen) + len(match) + len(place_texts), "distinct_texts": n_embedded,
+                 "ms_per_text": round(1e3 * (t_emb - t_places) / n_embedded, 3) if n_embedded else 0.0}
 
     def header(fmt: str) -> TableHeader:
         return TableHeader(fmt, SCHEMA_VERSION, config_hash=section_hash,
@@ -173,6 +176,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         "class_votes": len(step.class_votes),
         "fragments_with_class": len({d.fragment_id for d in descriptions if d.class_name}),
         "feature_models": record,
+        "embedding": embedding,
         "selection": {
             "median_time_ms": round(1e3 * float(np.median([w.time_s for w in step.windows])), 2)
             if step.windows else 0.0,

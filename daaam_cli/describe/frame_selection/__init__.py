@@ -49,6 +49,14 @@ search with a proof, never with a guess):
   HiGHS (highspy, one thread, the incumbent as MIP start). When the time limit is hit the
   best solution is returned with the gap certified by the best bound found.
 
+The **anytime** mode (``mode="anytime"``, the describe stage's default at 50 ms per window)
+runs the reductions, the time-order programme and its local search (the incumbent: a
+deterministic function of the window, so every machine selects the same frames), then spends
+the rest of its budget on :func:`~daaam_cli.describe.frame_selection.dual.lagrangian_dual`:
+the Lagrangian dual of the core, Huber-smoothed and minimised by L-BFGS with continuation,
+which reaches the LP relaxation's value in milliseconds where HiGHS's simplex needs tens; the
+best exact dual value met is the certified bound, so the call can stop at any moment.
+
 The ``"cvxpy"`` route is the authors' plain formulation of eq. (2) (boolean ``x`` and ``y``
 over all frames × fragments, ``y ≤ x``, ``y ≤ v``) through cvxpy + HiGHS, kept as an option
 and as the benchmark baseline.

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 Solver = Literal["highs", "cvxpy"]
+Mode = Literal["anytime", "exact"]
 Status = Literal["optimal", "time_limit", "trivial"]
 
 _NEG = -1.0e6
@@ -71,8 +72,9 @@ class FrameSelection:
     """Certified upper bound on the optimum of eq. (2)."""
     method: str
     """What settled it: ``lp`` (incumbent met the LP bound), ``mip`` (HiGHS branch and
-    bound), ``bound`` (incumbent met the every-fragment-at-its-best bound), ``reduction``
-    (nothing left to choose after the reductions), ``cvxpy`` or ``trivial``."""
+    bound), ``bound`` (incumbent met the every-fragment-at-its-best bound), ``lagrangian``
+    (anytime mode: the incumbent, certified by the Lagrangian dual), ``reduction`` (nothing
+    left to choose after the reductions), ``cvxpy`` or ``trivial``."""
     time_s: float
     """Wall time of the whole call, seconds."""
     solve_time_s: float = 0.0
@@ -81,6 +83,8 @@ class FrameSelection:
     """Objective of the heuristic incumbent before any LP / MIP."""
     mip_nodes: int = 0
     """Branch-and-bound nodes (0 when no MIP was run)."""
+    dual_iterations: int = 0
+    """L-BFGS iterations of the anytime Lagrangian dual (0 when it did not run)."""
     reduction: ReductionStats = field(default_factory=ReductionStats)
 
     @property
@@ -90,7 +94,13 @@ class FrameSelection:
 
 
 def _validate(
-    visible: ArrayLike, quality: ArrayLike, slack: int, time_limit_s: float, solver: str, mip_rel_gap: float
+    visible: ArrayLike,
+    quality: ArrayLike,
+    slack: int,
+    time_limit_s: float,
+    solver: str,
+    mip_rel_gap: float,
+    mode: str = "exact",
 ) -> tuple[np.ndarray, np.ndarray]:
     vis = np.asarray(visible)
     q = np.asarray(quality, dtype=np.float64)
@@ -110,6 +120,8 @@ def _validate(
         raise ValueError(f"slack must be a non-negative integer, got {slack!r}")
     if not time_limit_s > 0:
         raise ValueError(f"time_limit_s must be > 0, got {time_limit_s!r}")
+    if mode not in ("anytime", "exact"):
+        raise ValueError(f"mode must be 'anytime' or 'exact', got {mode!r}")
     if solver not in ("highs", "cvxpy"):
         raise ValueError(f"solver must be 'highs' or 'cvxpy', got {solver!r}")
     if not 0 <= mip_rel_gap < 1:

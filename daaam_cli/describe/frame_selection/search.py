@@ -45,7 +45,14 @@ def _fill(core: _Core, sel: np.ndarray) -> np.ndarray:
 
 
 def _local_search(core: _Core, sel: np.ndarray, max_iter: int = 100) -> np.ndarray:
-    """Best-improvement 1-swap local search on a boolean row selection of size ``core.p``."""
+    """Best-improvement 1-swap local search on a boolean row selection of size ``core.p``.
+
+    The change of the objective when ``inside[a]`` leaves and ``outside[b]`` enters splits
+    over the columns: one that ``a`` does not hold at its best gains ``G_bj = max(0, M_bj −
+    best_j)``; one that ``a`` holds becomes ``E_bj = max(second_j, M_bj) − best_j``. So
+    ``delta[a, b] = Σ_j w_j G_bj + Σ_{j held by a} w_j (E_bj − G_bj) + linear_b − linear_a``:
+    one matrix product per step instead of a (p × outside × columns) tensor.
+    """
     M, w, lin = core.M, core.weight, core.linear
     sel = sel.copy()
     for _ in range(max_iter):
@@ -57,9 +64,11 @@ def _local_search(core: _Core, sel: np.ndarray, max_iter: int = 100) -> np.ndarr
         order = np.argsort(-stack, axis=0, kind="stable")
         best1 = np.take_along_axis(stack, order[:1], axis=0)[0]
         best2 = np.take_along_axis(stack, order[1:2], axis=0)[0]
-        after = np.where(order[0][None, :] == np.arange(inside.size)[:, None], best2[None, :], best1[None, :])
-        # delta[a, b]: change of the objective when inside[a] leaves and outside[b] enters.
-        delta = (np.maximum(after[:, None, :], M[outside][None, :, :]) - best1) @ w
+        held = order[0][None, :] == np.arange(inside.size)[:, None]  # [a, j]: a holds column j's best
+        M_out = M[outside]
+        gain = np.maximum(M_out - best1, 0.0)  # [b, j]
+        held_change = np.maximum(M_out, best2) - best1 - gain  # [b, j]
+        delta = (gain @ w)[None, :] + (held * w[None, :]) @ held_change.T
         delta += lin[outside][None, :] - lin[inside][:, None]
         a, b = np.unravel_index(int(np.argmax(delta)), delta.shape)
         if delta[a, b] <= 1e-12 * max(1.0, float(np.abs(w @ best1))):

@@ -12,10 +12,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from daaam_cli.describe.frame_selection.problem import FrameSelection, Solver, Status, _assign, _validate
+from daaam_cli.describe.frame_selection.problem import FrameSelection, Mode, Solver, Status, _assign, _validate
 from daaam_cli.describe.frame_selection.search import greedy_set_cover
 from daaam_cli.describe.frame_selection.solver_cvxpy import _solve_cvxpy
 from daaam_cli.describe.frame_selection.solver_highs import _solve_highs
+
+ANYTIME_BUDGET_S = 0.05
+"""Default budget of an anytime selection: what one window may take in a 10 Hz realtime mode."""
 
 
 def select_frames(
@@ -23,7 +26,8 @@ def select_frames(
     quality: ArrayLike,
     slack: int = 1,
     *,
-    time_limit_s: float = 10.0,
+    mode: Mode = "exact",
+    time_limit_s: float | None = None,
     solver: Solver = "highs",
     mip_rel_gap: float = 1.0e-6,
     threads: int = 1,
@@ -33,8 +37,13 @@ def select_frames(
     ``visible``: (n_frames, n_fragments) bool, ``visible[i, j]`` iff fragment ``j`` is seen in
     frame ``i``. ``quality``: (n_frames, n_fragments) float view quality (normally in [0, 1],
     see :mod:`daaam_cli.describe.quality`); entries where ``visible`` is false are ignored.
-    ``slack``: ε ≥ 0 of eq. (2). ``time_limit_s``: budget of the whole call; what the
-    reductions and heuristics leave goes to the solver. ``solver``: ``"highs"`` (reductions,
+    ``slack``: ε ≥ 0 of eq. (2). ``mode``: ``"exact"`` proves the optimum (within
+    ``mip_rel_gap``) however long it takes unless ``time_limit_s`` stops it; ``"anytime"``
+    returns within ``time_limit_s`` (default :data:`ANYTIME_BUDGET_S`, what a 10 Hz realtime
+    mode can afford): the selection is the heuristic incumbent, the same on any machine, and
+    the rest of the budget goes to a Lagrangian dual that certifies its gap (``gap``, as tight
+    as the LP relaxation when the budget allows). ``time_limit_s``: budget of the whole call;
+    what the reductions and heuristics leave goes to the solver. ``solver``: ``"highs"`` (reductions,
     heuristics, LP bound and HiGHS branch and bound through highspy; the default) or
     ``"cvxpy"`` (the authors' plain model through cvxpy + HiGHS). ``mip_rel_gap``: relative
     gap at which a solution counts as optimal. ``threads``: HiGHS threads (1 is fastest on
@@ -44,7 +53,9 @@ def select_frames(
     frame in which it is visible, and ``len(frames) == n_target``.
     """
     t_start = time.perf_counter()
-    vis, q = _validate(visible, quality, slack, time_limit_s, solver, mip_rel_gap)
+    if time_limit_s is None:
+        time_limit_s = ANYTIME_BUDGET_S if mode == "anytime" else float("inf")
+    vis, q = _validate(visible, quality, slack, time_limit_s, solver, mip_rel_gap, mode)
     n_frags = vis.shape[1]
     active = vis.any(axis=0)
     assignment = np.full(n_frags, -1, dtype=np.int64)
@@ -96,4 +107,4 @@ def select_frames(
         return finish(useful, "trivial", trivial_bound, "trivial")
     if solver == "cvxpy":
         return _solve_cvxpy(vis_a, q_a, cover, p, time_limit_s, mip_rel_gap, t_start, finish)
-    return _solve_highs(vis_a, q_a, cover, p, time_limit_s, mip_rel_gap, threads, t_start, finish)
+    return _solve_highs(vis_a, q_a, cover, p, time_limit_s, mip_rel_gap, threads, t_start, finish, mode == "anytime")

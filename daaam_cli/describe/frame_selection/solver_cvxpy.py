@@ -41,11 +41,12 @@ def _solve_cvxpy(
     ]
     problem = cp.Problem(cp.Maximize(cp.sum(cp.multiply(q, y))), constraints)
     remaining = max(time_limit_s - (time.perf_counter() - t_start), 1e-3)
+    limit = {"time_limit": remaining} if np.isfinite(remaining) else {}
     t_solve = time.perf_counter()
     try:
         with warnings.catch_warnings():  # "solution may be inaccurate" on a time limit: reported via status
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=cp.HIGHS, time_limit=remaining, threads=1, mip_rel_gap=mip_rel_gap)
+            problem.solve(solver=cp.HIGHS, threads=1, mip_rel_gap=mip_rel_gap, **limit)
     except cp.error.SolverError:
         pass
     solve_time = time.perf_counter() - t_solve

@@ -1,5 +1,6 @@
 """The default ``"highs"`` back end: :func:`_solve_highs` runs reductions, incumbent
-heuristics, time-order bounds, the LP bound with Lagrangian reduced-cost fixing and, when still
+heuristics, time-order bounds and then either (``anytime``) the smoothed Lagrangian dual until
+the budget is spent, or (exact) the LP bound with Lagrangian reduced-cost fixing and, when still
 needed, a HiGHS branch and bound; :class:`_FacilityModel` builds the disaggregated
 facility-location LP / MIP for highspy; :func:`_new_highs` creates ``highspy.Highs`` instances
 without HiGHS's once-per-process banner on stdout (also used by the cvxpy back end).
@@ -18,9 +19,18 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.describe.frame_selection.bounds import _floors, _lagrangian_bound, _time_dp
+from daaam_cli.describe.frame_selection.dual import LagrangianDual
 from daaam_cli.describe.frame_selection.problem import _NEG, _TOL, FrameSelection, ReductionStats, Status, _pad
 from daaam_cli.describe.frame_selection.reduction import _Core, _reduce
 from daaam_cli.describe.frame_selection.search import _fill, _local_search
+
+_ANYTIME_CHECKPOINTS = 4
+_ANYTIME_CHECKPOINT_ITERATIONS = 20
+"""The anytime mode's Lagrangian heuristic: every 20 dual iterations, 4 times (counts, never
+times), the top-ρ rows at the best multipliers seed a local search."""
+
+_ANYTIME_SHARE = 0.9
+"""Share of an anytime budget the dual may run to (the rest covers the assignment and result)."""
 
 _BANNER_LOCK = threading.Lock()
 _banner_shown = False
@@ -117,7 +127,8 @@ class _FacilityModel:
         h = _new_highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("threads", int(threads))
-        h.setOptionValue("time_limit", float(max(time_limit_s, 1e-3)))
+        if np.isfinite(time_limit_s):  # HiGHS's own default is no limit
+            h.setOptionValue("time_limit", float(max(time_limit_s, 1e-3)))
         return h
 
     def solve_lp(self, threads: int, time_limit_s: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -200,7 +211,13 @@ def _solve_highs(
     threads: int,
     t_start: float,
     finish: Callable[..., FrameSelection],
+    anytime: bool = False,
 ) -> FrameSelection:
+    """Eq. (2) on the reduced core. ``anytime``: the selection is the heuristic incumbent (a
+    deterministic function of the input), and what is left of ``time_limit_s`` goes to the
+    Lagrangian dual, which only certifies it; otherwise LP, fixing and branch and bound run
+    until the incumbent is proved optimal or the limit is hit.
+    """
     core = _reduce(vis, q, p)
     stats = ReductionStats(
         n_forced_frames=int(core.forced.size),
@@ -216,14 +233,16 @@ def _solve_highs(
     def good_enough(value: float, bound: float) -> bool:
         return bound - value <= mip_rel_gap * max(abs(value), 1e-12) + 1e-9
 
-    # Incumbent: local search from the time-order programme's selection (and from the greedy
-    # cover when that programme is far from its own upper bound, i.e. the data are not the
-    # drifting-object kind it is built for).
+    # Incumbent: local search from the time-order programme's selection (and, in the exact
+    # mode, from the greedy cover when that programme is far from its own upper bound, i.e.
+    # the data are not the drifting-object kind it is built for).
     dp = _time_dp(vis, q, p)
     bound = min(core.best_bound(), dp.upper)
     sel, inc = np.zeros(core.frames.size, dtype=bool), -np.inf
     starts = [] if dp.frames is None else [core.rows_of(dp.frames)]
-    for i, start in enumerate([*starts, core.rows_of(cover)]):
+    if not (anytime and starts):  # the anytime mode spends its budget on the bound instead
+        starts.append(core.rows_of(cover))
+    for i, start in enumerate(starts):
         if i > 0 and inc >= bound - 0.01 * abs(bound):
             break
         cand = _local_search(core, _fill(core, start))
@@ -248,6 +267,32 @@ def _solve_highs(
     info["reduction"] = dataclasses.replace(stats, n_bounded_out_frames=int(drop.sum()))
     if sub.frames.size <= sub.p:  # only the incumbent's frames are left
         return finish(frames_of(sel), "optimal", max(inc, pruned), "bound", **info)
+
+    if anytime:
+        # A fixed number of dual iterations (never a time: the selection must not depend on the
+        # machine) whose top-ρ rows seed more local searches; then the rest of the budget
+        # certifies the incumbent.
+        t_solve = time.perf_counter()
+        lam0 = np.maximum(sub.base, sub.M[sel].max(axis=0, initial=_NEG))  # the incumbent's column values
+        dual = LagrangianDual(sub, lam0)
+        tried: set[bytes] = set()
+        for _ in range(_ANYTIME_CHECKPOINTS):
+            dual.run(target=cutoff, max_iterations=_ANYTIME_CHECKPOINT_ITERATIONS)
+            top = dual.top_rows()
+            if top.tobytes() in tried:
+                continue
+            tried.add(top.tobytes())
+            cand = _local_search(sub, top)
+            if sub.value(cand) > inc:
+                sel, inc = cand, sub.value(cand)
+                cutoff = inc + mip_rel_gap * max(abs(inc), 1e-12)
+        dual.run(deadline=t_start + _ANYTIME_SHARE * time_limit_s, target=cutoff)
+        bound = min(bound, max(dual.bound, pruned))
+        status: Status = "optimal" if good_enough(inc, bound) else "time_limit"
+        return finish(
+            frames_of(sel), status, bound, "lagrangian", solve_time_s=time.perf_counter() - t_solve,
+            dual_iterations=dual.iterations, **info,
+        )
 
     t_solve = time.perf_counter()
     relaxed = _FacilityModel(sub, floor=_floors(sub, sel)).solve_lp(threads, time_limit_s - (t_solve - t_start))
@@ -284,5 +329,5 @@ def _solve_highs(
     if sel_mip is not None and sub.value(sel_mip) > inc:
         sel, inc = sel_mip, sub.value(sel_mip)
     bound = min(bound, max(mip_bound, pruned))
-    status: Status = "optimal" if optimal or good_enough(inc, bound) else "time_limit"
+    status = "optimal" if optimal or good_enough(inc, bound) else "time_limit"
     return finish(frames_of(sel), status, bound, "mip", solve_time_s=solve_time, mip_nodes=nodes, **info)

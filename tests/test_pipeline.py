@@ -56,7 +56,8 @@ def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def run_dir(sim_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     run = tmp_path_factory.mktemp("pipeline") / "run"
-    rc, err = _cli("run", sim_dir / "recording.mcap", "--out", run)
+    # two map threads whatever the machine: the killed run below maps with one and must agree
+    rc, err = _cli("run", sim_dir / "recording.mcap", "--out", run, "--set", "map.workers=2")
     assert rc == 0, err
     return run
 
@@ -371,16 +372,37 @@ def _stage_status(run: Path, stage: str) -> str | None:
         return None
 
 
+def _differing_files(a: Path, b: Path) -> list[str]:
+    """Files of two run folders whose bytes differ once each folder's own path is replaced."""
+    def files(root: Path) -> set[str]:
+        return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()}
+
+    out = sorted(files(a) ^ files(b))
+    for name in sorted(files(a) & files(b)):
+        x = (a / name).read_bytes().replace(str(a).encode(), b"RUN")
+        y = (b / name).read_bytes().replace(str(b).encode(), b"RUN")
+        if x != y:
+            out.append(name)
+    return out
+
+
+# timings and peak memory; the ledger and log also hold start times and commands, config.yaml the workers
+_VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/summary.json", "describe/summary.json", "optimize/summary.json",
+             "cluster/summary.json", "export/summary.json"}
+
+
 def test_a_run_killed_mid_stage_and_run_again_ends_with_the_same_graph(run_dir: Path, sim_dir: Path, tmp_path):
-    """SIGKILL while map runs, again while describe runs; the third ``daaam run`` finishes the job
-    and the scene graph is the one of the uninterrupted run, byte for byte (but for its path)."""
+    """SIGKILL while map runs, again while describe runs; the third ``daaam run`` finishes the job.
+    Every artifact is the one of the uninterrupted run, byte for byte (but for paths and
+    timings), and these runs map with one thread where that one used two."""
     import signal
     import subprocess
     import sys
     import time
 
     run = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "daaam_cli", "run", str(sim_dir / "recording.mcap"), "--out", str(run)]
+    cmd = [sys.executable, "-m", "daaam_cli", "run", str(sim_dir / "recording.mcap"), "--out", str(run),
+           "--set", "map.workers=1"]
     for stage in ("map", "describe"):
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
@@ -400,11 +422,9 @@ def test_a_run_killed_mid_stage_and_run_again_ends_with_the_same_graph(run_dir: 
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert re.search(r"ingest\s+up to date", done.stderr), "finished stages are not redone"
-    reference = (run_dir / layout.EXPORT_DIR / "scene_graph.json").read_text()
-    resumed = (run / layout.EXPORT_DIR / "scene_graph.json").read_text()
-    # the same bytes, but for the run folder the graph names as its source
-    assert json.loads(resumed)["metadata"]["source_run"] == str(run)
-    assert resumed.replace(json.dumps(str(run)), "RUN") == reference.replace(json.dumps(str(run_dir)), "RUN")
+    resumed = json.loads((run / layout.EXPORT_DIR / "scene_graph.json").read_text())
+    assert resumed["metadata"]["source_run"] == str(run)
+    assert [f for f in _differing_files(run_dir, run) if f not in _VOLATILE] == []
 
 
 # -- reruns (these rewrite the run directory: keep them after the readers above) --------------

@@ -452,6 +452,10 @@ map:
     vote_min_overlap: 0.2
   # Process every n-th ingested frame.
   frame_stride: 1
+  # Threads: 1 runs everything in one; 2 decodes, segments and detects the next frames in a second
+  # thread while the first tracks, lifts and integrates (the same artifacts, byte for byte); 0 = one
+  # per core the process may use, at most 2.
+  workers: 0
   # Integrate every n-th processed frame into the background volume.
   integrate_stride: 1
   # A place counts as observed in a frame when its floor point is in view within this range, metres.

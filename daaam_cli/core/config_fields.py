@@ -13,9 +13,25 @@ import json
 from typing import Any
 
 
-def doc(text: str) -> dict[str, str]:
-    """Field metadata holding the field's documentation (shown by ``daaam config``)."""
-    return {"doc": text}
+def doc(text: str, *, affects_results: bool = True) -> dict[str, Any]:
+    """Field metadata holding the field's documentation (shown by ``daaam config``).
+
+    ``affects_results=False`` marks a setting that changes how a stage runs but never what it
+    writes (e.g. its number of threads): it is left out of :func:`config_hash`, so changing it
+    does not make a finished stage stale.
+    """
+    return {"doc": text} if affects_results else {"doc": text, "hash": False}
+
+
+def _hashed(section: Any) -> Any:
+    if dataclasses.is_dataclass(section) and not isinstance(section, type):
+        return {f.name: _hashed(getattr(section, f.name)) for f in dataclasses.fields(section)
+                if f.metadata.get("hash", True)}
+    if isinstance(section, (list, tuple)):
+        return [_hashed(v) for v in section]
+    if isinstance(section, dict):
+        return {k: _hashed(v) for k, v in section.items()}
+    return section
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -25,6 +41,5 @@ def to_dict(cfg: Any) -> dict[str, Any]:
 
 def config_hash(section: Any) -> str:
     """A short stable hash of a config (or a section of one)."""
-    data = dataclasses.asdict(section) if dataclasses.is_dataclass(section) else section
-    blob = json.dumps(data, sort_keys=True, default=str).encode()
+    blob = json.dumps(_hashed(section), sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]

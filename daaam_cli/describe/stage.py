@@ -206,7 +206,10 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     fingerprint = describe_fingerprint(cfg, map_record.get("fingerprint"))
 
     def body() -> dict[str, Any]:
+        from daaam_cli.models.embedder import prefetch_text_embedder
+
         t0 = time.perf_counter()
+        prefetch_text_embedder(cfg.describe.embedder)  # loads while the windows are described
         m = load_map(run)
         obs, frags = m["obs"], m["frags"]
         reader = frames_artifact.FrameReader(run / layout.FRAMES)

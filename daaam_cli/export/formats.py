@@ -165,6 +165,7 @@ def to_spark_dsg(graph: SceneGraph) -> Any:
         half = a.yaw / 2  # rotation about up (z for z-up worlds; recorded as metadata otherwise)
         attrs.world_R_body = dsg.Quaternion(float(np.cos(half)), 0.0, 0.0, float(np.sin(half)))
         attrs.metadata.set({"t_s": a.t_s, "yaw_rad": a.yaw})
+        attrs.external_key = dsg.NodeSymbol("a", k).value  # spark-dsg leaves it uninitialised: bytes would vary run to run
         g.add_node(2, dsg.NodeSymbol("a", k), attrs, 1)
         if k > 0:
             g.insert_edge(dsg.NodeSymbol("a", k - 1), dsg.NodeSymbol("a", k))

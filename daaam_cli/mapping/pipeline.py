@@ -22,10 +22,10 @@ from daaam_cli.mapping.detections import box_members, group_votes, guide_segment
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
-from daaam_cli.mapping.segment import make_segmenter
+from daaam_cli.mapping.prepare import FramePreparer, PreparedFrame
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
-from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, make_view, seen_through_votes
+from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, seen_through_votes
 
 SUBSTAGES = ("segment", "detect", "track", "lift", "integrate", "freespace", "finalize", "places")
 
@@ -102,14 +102,9 @@ class MapStep:
     timings_ms: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
     def __post_init__(self) -> None:
-        import cv2
-
-        cv2.setNumThreads(1)
         self.places_cfg, self.platform_used = resolve_platform(self.cfg.places, self.platform)
-        context: dict[str, Any] = {}
-        if self.up_world is not None:
-            context["up_world"] = tuple(float(v) for v in self.up_world)
-        self.segmenter = make_segmenter(self.cfg.segmenter, **context)
+        self.up_context = None if self.up_world is None else tuple(float(v) for v in self.up_world)
+        self.preparer = FramePreparer(self.cfg, self.up_context)  # used when prepare() runs in this process
         association = self.cfg.tracker.association
         if association == "auto":
             association = "ground_truth" if self.cfg.segmenter.name == "oracle" else "botsort"
@@ -134,11 +129,12 @@ class MapStep:
         self._count = 0
         self.frames_without_depth = 0
         self.merged: dict[int, int] = {}  # track id → the track it was folded into
-        det = self.cfg.detector
-        self.detector: Any = None
-        self.detector_status: dict[str, Any] = {"ran": False, "reason": "map.detector.every_n_frames is 0"}
-        if det.every_n_frames > 0:  # loaded with the first frame that has segments (nothing to guide before)
-            self.detector_status = {"ran": False, "reason": "no frame had segments"}
+        # the preparer's state as of the last consumed frame (the preparer may run elsewhere, ahead)
+        self.detector_status: dict[str, Any] = dict(self.preparer.detector_status)
+        self.detector_classes: tuple[str, ...] = ()
+        self.floor_height_m: float | None = getattr(self.preparer.segmenter, "floor_height_m", None)
+        up = getattr(self.preparer.segmenter, "up_world", None)
+        self.segmenter_up: tuple[float, ...] | None = None if up is None else tuple(float(v) for v in up)
         self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0, "seeded": 0}
@@ -153,22 +149,28 @@ class MapStep:
 
     def step(self, frame: RGBDFrame) -> FrameOutput:
         """Segment, track, lift and integrate one frame."""
+        return self.consume(self.prepare(frame))
+
+    def prepare(self, frame: RGBDFrame) -> PreparedFrame:
+        """Segmentation, detection and the depth view of one frame, in this process (see
+        :func:`daaam_cli.mapping.prepare.prepared_frames` for the other places it can run)."""
+        return self.preparer.prepare(frame)
+
+    def consume(self, prepared: PreparedFrame) -> FrameOutput:
+        """Guide, track, lift and integrate a frame :meth:`prepare` made ready."""
         from daaam_cli.artifacts.map_tables import encode_mask
 
-        t = time.perf_counter()
-        valid = np.count_nonzero(frame.depth_m > 0)
+        frame, valid, segments, dets = prepared.frame, prepared.valid_px, prepared.segments, prepared.dets
+        self.detector_status, self.detector_classes = prepared.detector_status, prepared.detector_classes
+        self.floor_height_m, self.segmenter_up = prepared.floor_height_m, prepared.segmenter_up
+        for name, seconds in prepared.ticks_s.items():
+            self.timings_ms[name].append(seconds * 1e3)
         if valid == 0:
             self.frames_without_depth += 1
-        segments = self.segmenter.segment(frame) if valid else []
-        t = self._tick("segment", t)
-        dets = None
-        if segments and self.detector is None and self.detector_status.get("reason") == "no frame had segments":
-            from daaam_cli.models.registry import load_detector
-
-            self.detector, self.detector_status = load_detector(self.cfg.detector)
-        if self.detector is not None:
-            if self._count % self.cfg.detector.every_n_frames == 0:
-                dets = self._last_dets = self.detector.detect(frame.rgb)
+        t = time.perf_counter()
+        if prepared.guided:
+            if dets is not None:
+                self._last_dets = dets
                 self._last_sure = sure_detections(dets.boxes_xyxy, dets.class_ids, dets.scores,
                                                   self._sure_boxes, self.cfg.detector)
                 self._sure_boxes = (dets.boxes_xyxy[self._last_sure], dets.class_ids[self._last_sure])
@@ -181,7 +183,8 @@ class MapStep:
                                                   self.cfg.detector, frame.depth_m if self._seed_segments else None)
                 for k, v in counts.items():
                     self.guide_counts[k] += v
-            t = self._tick("detect", t)
+            self.timings_ms["detect"][-1] += (time.perf_counter() - t) * 1e3
+        t = time.perf_counter()
         tracked = self.tracker.step(frame, segments)
         self._fold_duplicates()
         if dets is not None and len(dets):
@@ -209,7 +212,7 @@ class MapStep:
                 self.free_space.integrate(frame)
             self._tick("freespace", t)
         self.poses.append((frame.index, frame.stamp_ns, np.asarray(frame.T_world_cam)))
-        self._views.append(make_view(frame))
+        self._views.append(prepared.view)
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
 
@@ -250,11 +253,6 @@ class MapStep:
             track_id = self.merged[track_id]
         return track_id
 
-    @property
-    def floor_height_m(self) -> float | None:
-        """The segmenter's running floor estimate along its up direction, when it keeps one."""
-        return getattr(self.segmenter, "floor_height_m", None)
-
     def finish(self) -> MapResult:
         """Fragments from the tracks, places from the background volume."""
         t = time.perf_counter()
@@ -289,7 +287,7 @@ class MapStep:
             if len(fids) >= 2:
                 result.box_groups.append((frame_index, cid, fids))
         result.detector_status = self.detector_status
-        result.detector_classes = tuple(self.detector.classes) if self.detector is not None else ()
+        result.detector_classes = self.detector_classes
         result.guide_counts = dict(self.guide_counts)
         t = time.perf_counter()
         result.absent_since_ns = self._absences(fragments)
@@ -333,3 +331,4 @@ class MapStep:
             last[hit] = v.stamp_ns
             count[hit] += 1
         return {p.place_id: (int(first[k]), int(last[k]), int(count[k])) for k, p in enumerate(places.places)}
+

@@ -165,6 +165,7 @@ def map_fingerprint(cfg: Any, ingest_fingerprint: str | None, debug_images: int)
 
 def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None) -> StageOutcome:
     from daaam_cli.mapping.pipeline import MapStep
+    from daaam_cli.mapping.prepare import FrameFile, map_workers, prepared_frames
 
     run = RunDir(run_path)
     ingest = run.require_stage("ingest", hint=f"daaam ingest SRC --out {run_path}")
@@ -186,10 +187,10 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         debug_every = max(1, info.num_frames // max(1, n_debug)) if n_debug else 0
         debug_dir = run / layout.MAP_DEBUG_DIR
         written = 0
-        for frame in frames_artifact.iter_frames(frames_path):
-            if frame.index % stride:
-                continue
-            out = step.step(frame)
+        frames = FrameFile(str(frames_path), stride)
+        for prepared in prepared_frames(cfg.map, step.up_context, frames, map_workers(cfg.map.workers), step.preparer):
+            frame = prepared.frame
+            out = step.consume(prepared)
             if n_debug and written < n_debug and frame.index % debug_every == 0:
                 from daaam_cli.mapping.debug import write_overlay
 

@@ -307,6 +307,21 @@ def make_text_embedder(cfg: EmbedderConfig | None = None) -> TextEmbedder:
     return _lookup(TEXT_EMBEDDERS, cfg.text_backend, "text embedder")(cfg)
 
 
+def prefetch_text_embedder(cfg: EmbedderConfig | None = None) -> threading.Thread:
+    """Load the text embedder's model in a background thread (a few seconds of imports and
+    weights), so that the caller's :func:`make_text_embedder` later finds it loaded. Any error
+    is left for that call to raise."""
+    def load() -> None:
+        try:
+            make_text_embedder(cfg)
+        except Exception:  # noqa: BLE001, S110 - raised again, in the caller's thread, by make_text_embedder
+            pass
+
+    thread = threading.Thread(target=load, name="daaam-embedder-load", daemon=True)
+    thread.start()
+    return thread
+
+
 def make_image_embedder(cfg: EmbedderConfig | None = None) -> ImageEmbedder:
     """The image embedder ``cfg.image_backend`` names (default ``none``)."""
     cfg = cfg or EmbedderConfig()

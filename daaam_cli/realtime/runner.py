@@ -1,13 +1,14 @@
 """The realtime runner: the batch stages' step functions chained through bounded queues.
 
-Three threads, as in the paper's system (§3A–C, §4.4):
+Three threads (and a process with two map workers), as in the paper's system (§3A–C, §4.4):
 
 * **sensor** — the ingest stage itself (``run_ingest`` with a per-frame hook): every frame
   is written to ``frames.parquet`` as in batch, decoded, and released at its recording time
   (``speed`` × real time) into a bounded queue. When the mapper falls behind and the queue
   is full the frame is dropped (``on_overrun="drop"``, what a live sensor does) or the
   sensor waits (``"wait"``).
-* **map** — :class:`~daaam_cli.mapping.pipeline.MapStep` per frame; when a window of
+* **map** — :class:`~daaam_cli.mapping.pipeline.MapStep` per frame (with ``map.workers``
+  2, a child process segments the next frames while this thread tracks and integrates); when a window of
   ``describe.window_frames`` frames closes, its observations, frames and the current 3D
   context of its tracks go to the describe queue.
 * **describe** — :class:`~daaam_cli.describe.pipeline.DescribeStep` per window (frame
@@ -21,9 +22,11 @@ be rerun in batch afterwards.
 
 from __future__ import annotations
 
+import itertools
 import queue
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,6 +150,7 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     from daaam_cli.ingest.stage import run_ingest
     from daaam_cli.mapping import stage as ms
     from daaam_cli.mapping.pipeline import MapStep
+    from daaam_cli.mapping.prepare import map_workers, prepared_frames
 
     if speed <= 0:
         raise ConfigError(f"--speed must be > 0, found {speed}")
@@ -182,36 +186,41 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
             except queue.Full:
                 report.frames_dropped += 1
 
+    def incoming() -> Iterator[Any]:
+        while (frame := frames_q.get()) is not _DONE:
+            yield frame
+
     def mapper() -> None:
         try:
-            step: MapStep | None = None
             held: dict[int, Any] = {}
             current = 0
-            size_wh = (0, 0)
-            while True:
-                frame = frames_q.get()
-                if frame is _DONE:
-                    break
-                if step is None:
-                    up = state.get("up_world")
-                    step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64),
-                                   state.get("platform"), spill_dir=Path(out) / layout.MAP_SPILL_DIR)
-                    state["step"] = step
-                    size_wh = (frame.intrinsics.width, frame.intrinsics.height)
+            frames = incoming()
+            first = next(frames, None)
+            if first is None:
+                return
+            up = state.get("up_world")
+            step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64),
+                           state.get("platform"), spill_dir=Path(out) / layout.MAP_SPILL_DIR)
+            state["step"] = step
+            size_wh = (first.intrinsics.width, first.intrinsics.height)
+            # with two workers the next frames are segmented while this one is tracked and integrated
+            for prepared in prepared_frames(cfg.map, step.up_context, itertools.chain([first], frames),
+                                            map_workers(cfg.map.workers), step.preparer):
+                frame = prepared.frame
                 w = frame.index // W
                 if w != current:
                     emit(step, current, held, size_wh)
                     held, current = {}, w
                 t = time.perf_counter()
-                step.step(frame)
-                report.map_ms.append((time.perf_counter() - t) * 1e3)
+                step.consume(prepared)
+                report.map_ms.append((time.perf_counter() - t + sum(prepared.ticks_s.values())) * 1e3)
                 report.frames_mapped += 1
                 held[frame.index] = frame
                 if view is not None:
                     if "origin_ns" not in state:
                         state["origin_ns"] = view.sink.origin_ns = frame.stamp_ns
                     view.post_camera((frame.stamp_ns - state["origin_ns"]) / 1e9, frame.T_world_cam)
-            if step is not None and held:
+            if held:
                 emit(step, current, held, size_wh)
         except BaseException as exc:  # surfaced by the main thread
             errors.append(exc)
@@ -224,7 +233,7 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
             return
         up = state.get("up_world")
         if up is None:
-            up = getattr(step.segmenter, "up_world", None)
+            up = step.segmenter_up
         up = np.asarray([0.0, 0.0, 1.0] if up is None else up, dtype=np.float64)
         boxes: dict[int, tuple[np.ndarray, np.ndarray]] | None = {} if view is not None else None
         geometry = _live_geometry(step, problem.fragment_ids, up, boxes)
@@ -280,6 +289,9 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     source_info = open_source(Path(src), cfg.ingest).info
     state["up_world"] = source_info.up_world
     state["platform"] = source_info.platform
+    from daaam_cli.models.embedder import prefetch_text_embedder
+
+    prefetch_text_embedder(cfg.describe.embedder)  # ready when the last window is described
     for t in threads:
         t.start()
     try:

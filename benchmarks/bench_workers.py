@@ -1,0 +1,108 @@
+"""``daaam run`` with one map worker against the default (two on a two-core machine), in the same
+run, on the demo apartment and the 7-Scenes kitchen: wall time per stage, frames per second over
+all stages, the speed-up, and whether the artifacts are byte-identical.
+
+    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR]
+
+Without ``--recording`` it simulates the demo apartment (``daaam sim --preset apartment --seed
+1``, as ``make demo``) and adds ``../shared/data/7scenes_redkitchen_tsdf`` when that folder
+exists. Each recording is ingested once; the two map configurations then run every later
+stage in their own copy of that run folder, one after the other (never at the same time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+STAGES = ("map", "describe", "optimize", "cluster", "export")
+VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/summary.json", "describe/summary.json",
+            "optimize/summary.json", "cluster/summary.json", "export/summary.json"}
+
+
+def daaam(*args: object) -> None:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    subprocess.run([sys.executable, "-m", "daaam_cli", *map(str, args)], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stage_seconds(run: Path) -> dict[str, float]:
+    stages = json.loads((run / "run.json").read_text())["stages"]
+    return {s: float(stages[s]["seconds"]) for s in stages}
+
+
+def differing(a: Path, b: Path) -> list[str]:
+    def files(root: Path) -> set[str]:
+        return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()}
+
+    out = sorted(files(a) ^ files(b))
+    for name in sorted(files(a) & files(b)):
+        if (a / name).read_bytes().replace(str(a).encode(), b"RUN") != (b / name).read_bytes().replace(
+                str(b).encode(), b"RUN"):
+            out.append(name)
+    return [f for f in out if f not in VOLATILE]
+
+
+def bench(recording: Path, work: Path) -> None:
+    base = work / "ingested"
+    daaam("ingest", recording, "--out", base)  # a no-op when a finished ingest is there
+    n_frames = json.loads((base / "run.json").read_text())["stages"]["ingest"]["result"]["frames"]
+    ingest_s = stage_seconds(base)["ingest"]
+    runs = {}
+    for label, workers in (("1 worker", 1), ("default", 0)):
+        run = work / f"workers_{workers}"
+        shutil.rmtree(run, ignore_errors=True)
+        shutil.copytree(base, run)
+        t0 = time.perf_counter()
+        daaam("run", recording, "--out", run, "--set", f"map.workers={workers}")
+        wall = time.perf_counter() - t0
+        runs[label] = (run, stage_seconds(run), wall)
+    print(f"\n{recording} ({n_frames} frames; ingest {ingest_s:.1f} s, shared)")
+    print(f"{'':>10} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8}")
+    totals = {}
+    for label, (_, seconds, _) in runs.items():
+        total = ingest_s + sum(seconds[s] for s in STAGES)
+        totals[label] = total
+        print(f"{label:>10} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
+              + f" | {total:9.1f}s {n_frames / total:8.2f}")
+    one, default = runs["1 worker"][1], runs["default"][1]
+    print(f"{'speed-up':>10} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
+          + f" | {totals['1 worker'] / totals['default']:9.2f}x")
+    diff = differing(runs["1 worker"][0], runs["default"][0])
+    print("artifacts: byte-identical (timings and paths aside)" if not diff else f"artifacts DIFFER: {diff}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--recording", type=Path, nargs="*", help="recordings to run (default: demo + 7-Scenes)")
+    ap.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
+    args = ap.parse_args()
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_workers_"))
+    recordings = list(args.recording or [])
+    if not recordings:
+        sim = work / "demo_sim"
+        if not (sim / "recording.mcap").exists():
+            daaam("sim", "--out", sim, "--preset", "apartment", "--seed", "1")
+        recordings.append(sim / "recording.mcap")
+        kitchen = SHARED / "data" / "7scenes_redkitchen_tsdf"
+        if kitchen.exists():
+            recordings.append(kitchen)
+    print(f"cores usable: {len(os.sched_getaffinity(0))}; map workers by default: "
+          f"{min(2, len(os.sched_getaffinity(0)))}")
+    for k, rec in enumerate(recordings):
+        bench(rec, work / f"rec{k}")
+    if args.work is None:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()

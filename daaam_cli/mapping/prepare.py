@@ -1,0 +1,265 @@
+"""The map step's per-frame work that needs nothing of the tracks, and where it runs.
+
+:class:`FramePreparer` segments a frame (in frame order: a segmenter may keep a floor
+estimate), runs the detector on every n-th frame and makes the depth view kept for
+visibility; :class:`~daaam_cli.mapping.pipeline.MapStep` does the rest (guiding, tracking,
+lifting, integration). :func:`prepared_frames` runs the preparer in the calling thread or, with
+two workers, in a child process that works ahead of the caller: the geometric segmenter is
+mostly Python, so a thread would only contend for the GIL, while a process gives it a core of
+its own. Frames go to the child and segments come back in the same order, so every result is
+the one-worker result, byte for byte.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import threading
+import time
+import traceback
+from collections import deque
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.core.types import RGBDFrame
+from daaam_cli.mapping.segment import Segment, make_segmenter
+from daaam_cli.mapping.stage_config import MapConfig
+from daaam_cli.mapping.views import DepthView, make_view
+
+
+@dataclass
+class PreparedFrame:
+    """What the preparer hands to :meth:`MapStep.consume` for one frame."""
+
+    frame: RGBDFrame
+    valid_px: int  # pixels with depth
+    segments: list[Segment]
+    guided: bool  # the detector was loaded when the frame was prepared
+    dets: Any  # this frame's detections when the detector ran on it, else None
+    view: DepthView
+    ticks_s: dict[str, float]  # substage → seconds spent preparing
+    detector_status: dict[str, Any]  # the preparer's detector status after this frame
+    detector_classes: tuple[str, ...]
+    floor_height_m: float | None  # the segmenter's running floor estimate, when it keeps one
+    segmenter_up: tuple[float, ...] | None  # the segmenter's up direction, when it knows one
+
+
+class FramePreparer:
+    """Segmenter and detector of a map step, with the frame counter the detector's rhythm uses."""
+
+    def __init__(self, cfg: MapConfig, up_world: tuple[float, ...] | None = None) -> None:
+        import cv2
+
+        cv2.setNumThreads(1)
+        self.cfg = cfg
+        context: dict[str, Any] = {} if up_world is None else {"up_world": tuple(float(v) for v in up_world)}
+        self.segmenter = make_segmenter(cfg.segmenter, **context)
+        self.detector: Any = None
+        self.detector_status: dict[str, Any] = {"ran": False, "reason": "map.detector.every_n_frames is 0"}
+        if cfg.detector.every_n_frames > 0:  # loaded with the first frame that has segments (nothing to guide before)
+            self.detector_status = {"ran": False, "reason": "no frame had segments"}
+        self._count = 0
+
+    def prepare(self, frame: RGBDFrame) -> PreparedFrame:
+        t = time.perf_counter()
+        ticks: dict[str, float] = {}
+        valid = int(np.count_nonzero(frame.depth_m > 0))
+        segments = self.segmenter.segment(frame) if valid else []
+        ticks["segment"] = time.perf_counter() - t
+        t = time.perf_counter()
+        dets = None
+        if segments and self.detector is None and self.detector_status.get("reason") == "no frame had segments":
+            from daaam_cli.models.registry import load_detector
+
+            self.detector, self.detector_status = load_detector(self.cfg.detector)
+        guided = self.detector is not None
+        if guided:
+            if self._count % self.cfg.detector.every_n_frames == 0:
+                dets = self.detector.detect(frame.rgb)
+            ticks["detect"] = time.perf_counter() - t
+        self._count += 1
+        up = getattr(self.segmenter, "up_world", None)
+        return PreparedFrame(frame, valid, segments, guided, dets, make_view(frame), ticks, dict(self.detector_status),
+                             tuple(self.detector.classes) if self.detector is not None else (),
+                             getattr(self.segmenter, "floor_height_m", None),
+                             None if up is None else tuple(float(v) for v in up))
+
+
+def map_workers(requested: int) -> int:
+    """Workers for the map step: ``requested``, or for 0 one per usable core, at most 2."""
+    if requested > 0:
+        return requested
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(2, cores))
+
+
+def prepared_frames(cfg: MapConfig, up_world: tuple[float, ...] | None, frames: Iterable[RGBDFrame] | FrameFile,
+                    workers: int, preparer: FramePreparer | None = None, ahead: int = 4) -> Iterator[PreparedFrame]:
+    """Every frame of ``frames`` prepared, in order. One worker: ``preparer`` (or a new one) in
+    this thread. Two or more: a child process prepares up to ``ahead`` frames before the caller
+    takes them; given a :class:`FrameFile` it also decodes them (and sends them back), otherwise
+    the frames are sent to it. An error in the child is raised here; leaving the loop early
+    stops it."""
+    if workers <= 1:
+        preparer = preparer or FramePreparer(cfg, up_world)
+        for frame in (frames.frames() if isinstance(frames, FrameFile) else frames):
+            yield preparer.prepare(frame)
+        return
+    yield from _ChildPreparer(cfg, up_world, ahead).run(frames)
+
+
+@dataclass(frozen=True)
+class FrameFile:
+    """Every ``stride``-th frame of an ingest ``frames.parquet``, decoded where it is read."""
+
+    path: str
+    stride: int = 1
+
+    def frames(self) -> Iterator[RGBDFrame]:
+        from pathlib import Path
+
+        from daaam_cli.artifacts.frames import iter_frames
+
+        return (f for f in iter_frames(Path(self.path)) if f.index % max(1, self.stride) == 0)
+
+
+# -- the child process ----------------------------------------------------------------------------
+
+_END = "end"
+
+
+def _pack(prepared: PreparedFrame) -> tuple[Any, ...]:
+    """A prepared frame without its frame, each mask cropped to its box (small to send)."""
+    segments = []
+    for s in prepared.segments:
+        x0, y0, x1, y1 = (int(v) for v in s.box_xyxy)
+        segments.append((np.ascontiguousarray(s.mask[y0:y1 + 1, x0:x1 + 1]), s.mask.shape, replace(s, mask=None)))
+    return (prepared.frame.index, prepared.valid_px, segments, prepared.guided, prepared.dets, prepared.view,
+            prepared.ticks_s, prepared.detector_status, prepared.detector_classes, prepared.floor_height_m,
+            prepared.segmenter_up)
+
+
+def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
+    index, valid, segments, guided, dets, view, ticks, status, classes, floor_h, up = packed
+    if index != frame.index:
+        raise AssertionError(f"prepared frame {index} arrived for frame {frame.index}")  # a bug, never input
+    full = []
+    for crop, shape, seg in segments:
+        mask = np.zeros(shape, bool)
+        x0, y0 = int(seg.box_xyxy[0]), int(seg.box_xyxy[1])
+        mask[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
+        full.append(replace(seg, mask=mask))
+    return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up)
+
+
+def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, outbox: Any,
+                source: FrameFile | None) -> None:
+    try:
+        preparer = FramePreparer(cfg, up_world)
+        if source is not None:  # decode here, and send each frame back with its segments
+            keep_extras = cfg.segmenter.name == "oracle"
+            for frame in source.frames():
+                packed = _pack(preparer.prepare(frame))
+                outbox.put((packed, frame if keep_extras or not frame.extras else replace(frame, extras={})))
+        else:
+            while (frame := inbox.get()) is not None:
+                outbox.put(_pack(preparer.prepare(frame)))
+        outbox.put(_END)
+    except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which raises it
+        outbox.put(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(), _picklable(exc)))
+
+
+def _picklable(exc: BaseException) -> BaseException | None:
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001
+        return None
+
+
+class _ChildPreparer:
+    def __init__(self, cfg: MapConfig, up_world: tuple[float, ...] | None, ahead: int) -> None:
+        self.cfg = cfg
+        ctx = mp.get_context("spawn")  # fork would copy open3d's and torch's threads in whatever state
+        self.inbox: Any = ctx.Queue(maxsize=max(1, ahead))
+        self.outbox: Any = ctx.Queue(maxsize=max(1, ahead))  # bounded: the child never runs far ahead
+        self.ctx, self.up_world = ctx, up_world
+        self.sent: deque[RGBDFrame] = deque()
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.feed_error: list[BaseException] = []
+
+    def _feed(self, frames: Iterable[RGBDFrame]) -> None:
+        oracle = self.cfg.segmenter.name == "oracle"  # only it reads the ground-truth extras
+        try:
+            for frame in frames:  # decoding happens here, off the consuming thread
+                with self.lock:
+                    self.sent.append(frame)
+                item = frame if oracle or not frame.extras else replace(frame, extras={})
+                while not self.stop.is_set():
+                    try:
+                        self.inbox.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if self.stop.is_set():
+                    return
+        except BaseException as exc:  # noqa: BLE001 - raised in the consuming thread
+            self.feed_error.append(exc)
+        finally:
+            if not self.stop.is_set():
+                self.inbox.put(None)  # (read only when the child is fed frames)
+
+    def _get(self) -> Any:
+        while True:
+            try:
+                return self.outbox.get(timeout=0.5)
+            except queue.Empty:
+                if not self.proc.is_alive():
+                    raise RuntimeError(f"the map's prepare process died (exit code {self.proc.exitcode})") from None
+
+    def run(self, frames: Iterable[RGBDFrame] | FrameFile) -> Iterator[PreparedFrame]:
+        source = frames if isinstance(frames, FrameFile) else None
+        self.proc = self.ctx.Process(target=_child_main, args=(self.cfg, self.up_world, self.inbox, self.outbox, source),
+                                     name="daaam-map-prepare", daemon=True)
+        self.proc.start()
+        feeder = threading.Thread(target=self._feed, args=(() if source else frames,), name="daaam-map-feed",
+                                  daemon=True)
+        feeder.start()
+        try:
+            while True:
+                item = self._get()
+                if isinstance(item, str) and item == _END:
+                    break
+                if isinstance(item, tuple) and item and item[0] == "error":
+                    _, message, trace, exc = item
+                    if exc is not None:
+                        raise exc
+                    raise RuntimeError(f"in the map's prepare process: {message}\n{trace}")
+                if source is not None:
+                    item, frame = item
+                else:
+                    with self.lock:
+                        frame = self.sent.popleft()
+                yield _unpack(item, frame)
+            if self.feed_error:
+                raise self.feed_error[0]
+        finally:
+            self.stop.set()
+            feeder.join()
+            self.proc.join(timeout=5.0)  # it has sent its end, or the caller stopped early
+            if self.proc.is_alive():
+                self.proc.terminate()
+                self.proc.join()
+            for q in (self.inbox, self.outbox):
+                q.cancel_join_thread()
+                q.close()

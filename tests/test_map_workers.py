@@ -1,0 +1,68 @@
+"""map.workers: the map's per-frame preparation (segmentation, detection, depth views) in a child
+process gives exactly what one process gives; errors and early exits are handled. Whole runs with
+one and two workers are compared byte for byte in test_pipeline (the killed-run test)."""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+from render_helpers import moving_camera_poses, three_box_scene
+
+from daaam_cli.core.config_fields import config_hash
+from daaam_cli.errors import InputError
+from daaam_cli.mapping.prepare import map_workers, prepared_frames
+from daaam_cli.mapping.stage_config import MapConfig
+
+
+@pytest.fixture(scope="module")
+def frames():
+    scene = three_box_scene()
+    return [scene.render(T, index=i, stamp_ns=i * 100_000_000) for i, T in enumerate(moving_camera_poses(10))]
+
+
+def test_a_child_process_prepares_exactly_what_this_process_does(frames):
+    cfg = MapConfig()
+    one = list(prepared_frames(cfg, (0.0, 0.0, 1.0), frames, workers=1))
+    two = list(prepared_frames(cfg, (0.0, 0.0, 1.0), iter(frames), workers=2))
+    assert len(one) == len(two) == len(frames)
+    assert sum(len(p.segments) for p in one) >= len(frames)  # the boxes are found
+    for a, b, frame in zip(one, two, frames, strict=True):
+        assert b.frame is frame  # the caller's own frame comes back with its segments
+        assert (a.valid_px, a.guided, a.detector_status, a.detector_classes) == (
+            b.valid_px, b.guided, b.detector_status, b.detector_classes)
+        assert a.floor_height_m == b.floor_height_m and a.segmenter_up == b.segmenter_up
+        assert len(a.segments) == len(b.segments)
+        for s, t in zip(a.segments, b.segments, strict=True):
+            assert np.array_equal(s.mask, t.mask) and np.array_equal(s.box_xyxy, t.box_xyxy)
+            assert (s.score, s.area_px, s.class_hint, s.gt_id) == (t.score, t.area_px, t.class_hint, t.gt_id)
+        assert np.array_equal(a.view.depth_small, b.view.depth_small)
+        assert (a.dets is None) == (b.dets is None)
+        if a.dets is not None:
+            assert np.array_equal(a.dets.boxes_xyxy, b.dets.boxes_xyxy)
+    assert not mp.active_children()
+
+
+def test_an_error_in_the_child_is_raised_in_the_caller(frames):
+    cfg = MapConfig()
+    cfg.segmenter.name = "oracle"
+    without_ids = [dataclasses.replace(f, extras={}) for f in frames]
+    with pytest.raises(InputError, match="no ground-truth instance ids"):
+        list(prepared_frames(cfg, None, without_ids, workers=2))
+    assert not mp.active_children()
+
+
+def test_leaving_the_loop_early_stops_the_child(frames):
+    gen = prepared_frames(MapConfig(), None, iter(frames * 5), workers=2, ahead=2)
+    first = next(gen)
+    assert first.frame is frames[0]
+    gen.close()
+    assert not mp.active_children()
+
+
+def test_the_number_of_workers_is_not_part_of_the_map_fingerprint():
+    assert 1 <= map_workers(0) <= 2 and map_workers(3) == 3
+    assert config_hash(MapConfig(workers=1)) == config_hash(MapConfig(workers=2)) == config_hash(MapConfig())
+    assert config_hash(MapConfig(frame_stride=2)) != config_hash(MapConfig())

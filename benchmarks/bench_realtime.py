@@ -6,6 +6,10 @@ describe latency per window and the realtime factor, against the batch `daaam ru
 same recording in the same process (the baseline): ratio of wall times.
 
     .venv/bin/python benchmarks/bench_realtime.py [--width 640 --height 480 --duration 20]
+    .venv/bin/python benchmarks/bench_realtime.py --recording demo_out/sim/recording.mcap --workers 1 0
+
+``--recording`` replays that recording instead (e.g. the demo apartment); ``--workers`` runs the
+realtime replay once per ``map.workers`` value, in the same process, and prints each.
 """
 
 from __future__ import annotations
@@ -37,20 +41,30 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--recording", type=Path, help="replay this recording instead of a simulated one")
+    ap.add_argument("--workers", type=int, nargs="+", default=[0], help="map.workers values to replay with")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="daaam_rt_") as tmp:
         work = Path(tmp)
-        run("sim", "--out", work / "sim", "--seed", args.seed, "--preset", "small", "--duration", args.duration,
-            "--width", args.width, "--height", args.height)
-        rec = work / "sim" / "recording.mcap"
+        if args.recording:
+            rec, what = args.recording, str(args.recording)
+        else:
+            run("sim", "--out", work / "sim", "--seed", args.seed, "--preset", "small", "--duration", args.duration,
+                "--width", args.width, "--height", args.height)
+            rec, what = work / "sim" / "recording.mcap", f"sim small {args.width}×{args.height}, {args.duration:g} s"
         t0 = time.perf_counter()
         run("run", rec, "--out", work / "batch")
         batch_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        run("realtime", rec, "--out", work / "rt")
-        rt_s = time.perf_counter() - t0
-        report = json.loads((work / "rt" / "realtime.json").read_text())["realtime"]
-    print(f"\nrealtime vs batch · sim small {args.width}×{args.height}, {args.duration:g} s at 10 Hz")
+        for workers in args.workers:
+            t0 = time.perf_counter()
+            run("realtime", rec, "--out", work / f"rt{workers}", "--set", f"map.workers={workers}")
+            rt_s = time.perf_counter() - t0
+            report = json.loads((work / f"rt{workers}" / "realtime.json").read_text())["realtime"]
+            show(report, f"{what}, map.workers={workers}", rt_s, batch_s)
+
+
+def show(report: dict, what: str, rt_s: float, batch_s: float) -> None:
+    print(f"\nrealtime vs batch · {what} at the sensor rate")
     print(f"  frames in / mapped / dropped : {report['frames_in']} / {report['frames_mapped']} / "
           f"{report['frames_dropped']} ({100 * report['frames_dropped'] / max(1, report['frames_in']):.1f} % dropped)")
     print(f"  map ms/frame median / p95    : {report['map_ms_per_frame_median']} / {report['map_ms_per_frame_p95']}"

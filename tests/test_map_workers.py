@@ -45,6 +45,24 @@ def test_a_child_process_prepares_exactly_what_this_process_does(frames):
     assert not mp.active_children()
 
 
+def test_masks_survive_the_trip_whatever_their_boxes_say():
+    from daaam_cli.mapping.prepare import _pack, _unpack
+    from daaam_cli.mapping.segment import Segment
+
+    frame = three_box_scene().render(moving_camera_poses(2)[0])
+    cfg = MapConfig()
+    prepared = next(prepared_frames(cfg, None, [frame], workers=1))
+    mask = np.zeros(frame.depth_m.shape, bool)
+    mask[10:20, 30:50] = True
+    mask[200, 300] = True  # outside the (wrong) box below
+    odd = Segment(mask=mask, box_xyxy=np.array([30.0, 10.0, 50.0, 20.0]), score=0.5, area_px=int(mask.sum()))
+    edge = Segment.from_mask(np.pad(np.ones((5, 5), bool), ((0, mask.shape[0] - 5), (0, mask.shape[1] - 5))), 0.9)
+    prepared = dataclasses.replace(prepared, segments=[odd, edge, *prepared.segments])
+    back = _unpack(_pack(prepared), frame)
+    for s, t in zip(prepared.segments, back.segments, strict=True):
+        assert np.array_equal(s.mask, t.mask)
+
+
 def test_an_error_in_the_child_is_raised_in_the_caller(frames):
     cfg = MapConfig()
     cfg.segmenter.name = "oracle"

@@ -140,7 +140,11 @@ def _pack(prepared: PreparedFrame) -> tuple[Any, ...]:
     segments = []
     for s in prepared.segments:
         x0, y0, x1, y1 = (int(v) for v in s.box_xyxy)
-        segments.append((np.ascontiguousarray(s.mask[y0:y1 + 1, x0:x1 + 1]), s.mask.shape, replace(s, mask=None)))
+        x0, y0 = max(x0, 0), max(y0, 0)
+        crop = s.mask[y0:y1 + 1, x0:x1 + 1]
+        if np.count_nonzero(crop) != s.area_px:  # a box that is not the mask's own: send all of it
+            crop, x0, y0 = s.mask, 0, 0
+        segments.append((np.ascontiguousarray(crop), s.mask.shape, (x0, y0), replace(s, mask=None)))
     return (prepared.frame.index, prepared.valid_px, segments, prepared.guided, prepared.dets, prepared.view,
             prepared.ticks_s, prepared.detector_status, prepared.detector_classes, prepared.floor_height_m,
             prepared.segmenter_up)
@@ -151,9 +155,8 @@ def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
     if index != frame.index:
         raise AssertionError(f"prepared frame {index} arrived for frame {frame.index}")  # a bug, never input
     full = []
-    for crop, shape, seg in segments:
+    for crop, shape, (x0, y0), seg in segments:
         mask = np.zeros(shape, bool)
-        x0, y0 = int(seg.box_xyxy[0]), int(seg.box_xyxy[1])
         mask[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
         full.append(replace(seg, mask=mask))
     return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up)

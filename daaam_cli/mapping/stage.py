@@ -188,7 +188,8 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         debug_dir = run / layout.MAP_DEBUG_DIR
         written = 0
         frames = FrameFile(str(frames_path), stride)
-        for prepared in prepared_frames(cfg.map, step.up_context, frames, map_workers(cfg.map.workers), step.preparer):
+        workers = map_workers(cfg.map.workers)
+        for prepared in prepared_frames(cfg.map, step.up_context, frames, workers, step.preparer):
             frame = prepared.frame
             out = step.consume(prepared)
             if n_debug and written < n_debug and frame.index % debug_every == 0:
@@ -202,6 +203,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         result = step.finish()
         summary = write_map_artifacts(run, result, section_hash, info.up_world)
         summary["debug_images"] = written
+        summary["workers"] = workers
         return summary
 
     return run.run_stage("map", fingerprint, OUTPUTS, body, force=force)

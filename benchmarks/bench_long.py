@@ -1,0 +1,102 @@
+"""Long recordings: the long preset (one seed) for a short and a long duration through ``daaam run``;
+wall time and peak resident memory per stage (from ``run.json``, which resets the peak at every
+stage), and the long / short ratios against the frame ratio.
+
+    .venv/bin/python benchmarks/bench_long.py [--seed 7] [--minutes 5 30] [--work DIR]
+
+Targets (issue "Half-hour recordings in bounded memory"): peak RSS below 2 GB for the 30-minute
+run, growth per frame ≤ 25 kB, stage times linear in the frames (ratio within 1.2× of the frame
+ratio). The peak is the ``daaam`` process's; with ``map.workers`` 2 the map's prepare process
+(segmenter and a few frames in flight) comes on top and is printed apart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+STAGES = ("ingest", "map", "describe", "optimize", "cluster", "export")
+
+
+def daaam(*args: object) -> None:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    subprocess.run([sys.executable, "-m", "daaam_cli", *map(str, args)], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def child_peak_mb(stop: threading.Event, out: list[float]) -> None:
+    """Largest RSS of any map prepare process seen while ``stop`` is unset (sampled)."""
+    peak = 0.0
+    while not stop.wait(0.5):
+        for pid in os.listdir("/proc"):
+            if not pid.isdigit():
+                continue
+            try:
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+                if b"multiprocessing" not in cmd or b"spawn_main" not in cmd:
+                    continue
+                for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                    if line.startswith("VmRSS:"):
+                        peak = max(peak, int(line.split()[1]) / 1024)
+            except OSError:
+                continue
+    out.append(peak)
+
+
+def one(seed: int, minutes: float, work: Path) -> dict:
+    sim = work / f"sim_{minutes:g}min"
+    if not (sim / "recording.mcap").exists():
+        t0 = time.perf_counter()
+        daaam("sim", "--out", sim, "--preset", "long", "--seed", seed, "--duration", minutes * 60)
+        print(f"  sim {minutes:g} min: {time.perf_counter() - t0:.0f} s", flush=True)
+    run = work / f"run_{minutes:g}min"
+    stop, child = threading.Event(), []
+    sampler = threading.Thread(target=child_peak_mb, args=(stop, child), daemon=True)
+    sampler.start()
+    t0 = time.perf_counter()
+    daaam("run", sim / "recording.mcap", "--out", run, "--force")
+    wall = time.perf_counter() - t0
+    stop.set()
+    sampler.join()
+    stages = json.loads((run / "run.json").read_text())["stages"]
+    frames = stages["ingest"]["result"]["frames"]
+    print(f"  run {minutes:g} min: {wall:.0f} s, {frames} frames", flush=True)
+    return {"frames": frames, "wall_s": wall, "child_peak_mb": child[0] if child else 0.0,
+            "seconds": {s: stages[s]["seconds"] for s in STAGES},
+            "peak_mb": {s: stages[s].get("peak_rss_mb") or 0.0 for s in STAGES}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--minutes", type=float, nargs=2, default=[5.0, 30.0], metavar=("SHORT", "LONG"))
+    ap.add_argument("--work", type=Path, help="keep recordings and runs here (default: a temporary folder)")
+    args = ap.parse_args()
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_long_"))
+    res = {m: one(args.seed, m, work) for m in args.minutes}
+    short, long_ = (res[m] for m in args.minutes)
+    frame_ratio = long_["frames"] / short["frames"]
+    print(f"\nlong preset, seed {args.seed}: {short['frames']} and {long_['frames']} frames "
+          f"(ratio {frame_ratio:.2f})")
+    print(f"{'stage':>9} | {'time short':>10} {'long':>8} {'ratio':>6} {'/frames':>7} | "
+          f"{'peak MB short':>13} {'long':>7} {'kB/frame':>8}")
+    for s in STAGES:
+        ts, tl = short["seconds"][s], long_["seconds"][s]
+        ms, ml = short["peak_mb"][s], long_["peak_mb"][s]
+        growth = (ml - ms) * 1024 / max(long_["frames"] - short["frames"], 1)
+        print(f"{s:>9} | {ts:9.1f}s {tl:7.1f}s {tl / max(ts, 1e-9):6.2f} {tl / max(ts, 1e-9) / frame_ratio:7.2f} | "
+              f"{ms:13.0f} {ml:7.0f} {growth:8.1f}")
+    peak = max(long_["peak_mb"].values())
+    print(f"largest stage peak of the long run: {peak:.0f} MB (target < 2048); "
+          f"map prepare process peak: {short['child_peak_mb']:.0f} / {long_['child_peak_mb']:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

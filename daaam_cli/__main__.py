@@ -1,3 +1,4 @@
 from daaam_cli.cli.main import entry
 
-entry()
+if __name__ == "__main__":  # not when a spawned worker process imports the main module
+    entry()

@@ -124,6 +124,8 @@ def test_every_stage_writes_readable_artifacts(run_dir: Path):
     for rel in (layout.INGEST_SUMMARY, layout.MAP_SUMMARY, layout.DESCRIBE_SUMMARY, layout.OPTIMIZE_SUMMARY,
                 layout.CLUSTER_SUMMARY):
         assert isinstance(json.loads((run_dir / rel).read_text()), dict)
+    map_summary = json.loads((run_dir / layout.MAP_SUMMARY).read_text())
+    assert map_summary["workers"] == 2 and map_summary["debug_images"] == 0  # what the run knew, in the file too
     mesh = o3d.io.read_triangle_mesh(str(run_dir / layout.MAP_BACKGROUND_MESH))
     assert len(mesh.vertices) > 0 and len(mesh.triangles) > 0
     objects = json.loads((run_dir / layout.OPTIMIZE_OBJECTS).read_text())

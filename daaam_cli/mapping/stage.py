@@ -25,7 +25,8 @@ def _header(fmt: str, cfg_hash: str, extra: dict[str, Any] | None = None) -> Tab
     return TableHeader(format=fmt, schema_version=mt.SCHEMA_VERSION, config_hash=cfg_hash, extra=extra or {})
 
 
-def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.ndarray | None) -> dict[str, Any]:
+def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.ndarray | None,
+                        run_facts: dict[str, Any] | None = None) -> dict[str, Any]:
     import open3d as o3d
     import pyarrow as pa
 
@@ -155,6 +156,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "timings": timings,
         "note": pr.note,
     }
+    summary.update(run_facts or {})  # what the caller knows of the run: debug images, workers
     write_json_atomic(run / layout.MAP_SUMMARY, summary)
     return summary
 
@@ -201,9 +203,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
             raise InputError(f"'{frames_path}': none of the {len(step.poses)} frames has valid depth; "
                              "check the depth topic / depth scale of the recording")
         result = step.finish()
-        summary = write_map_artifacts(run, result, section_hash, info.up_world)
-        summary["debug_images"] = written
-        summary["workers"] = workers
-        return summary
+        return write_map_artifacts(run, result, section_hash, info.up_world,
+                                   run_facts={"debug_images": written, "workers": workers})
 
     return run.run_stage("map", fingerprint, OUTPUTS, body, force=force)

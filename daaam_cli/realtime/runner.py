@@ -317,7 +317,8 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     result = step.finish()
     frames_info = frames_artifact.frames_info(run / layout.FRAMES)
     map_summary = run.run_stage("map", map_fp, ms.OUTPUTS, lambda: {
-        **ms.write_map_artifacts(run, result, config_hash(cfg.map), frames_info.up_world),
+        **ms.write_map_artifacts(run, result, config_hash(cfg.map), frames_info.up_world,
+                                 run_facts={"workers": map_workers(cfg.map.workers)}),
         "realtime": True}, force=True)
     dstep = state.get("dstep")
     descriptions = []

@@ -13,7 +13,7 @@ from render_helpers import moving_camera_poses, three_box_scene
 
 from daaam_cli.core.config_fields import config_hash
 from daaam_cli.errors import InputError
-from daaam_cli.mapping.prepare import map_workers, prepared_frames
+from daaam_cli.mapping.prepare import FramePreparer, map_workers, prepared_frames
 from daaam_cli.mapping.stage_config import MapConfig
 
 
@@ -25,8 +25,8 @@ def frames():
 
 def test_a_child_process_prepares_exactly_what_this_process_does(frames):
     cfg = MapConfig()
-    one = list(prepared_frames(cfg, (0.0, 0.0, 1.0), frames, workers=1))
-    two = list(prepared_frames(cfg, (0.0, 0.0, 1.0), iter(frames), workers=2))
+    one = list(prepared_frames(FramePreparer(cfg, (0.0, 0.0, 1.0)), frames, workers=1))
+    two = list(prepared_frames(FramePreparer(cfg, (0.0, 0.0, 1.0)), iter(frames), workers=2))
     assert len(one) == len(two) == len(frames)
     assert sum(len(p.segments) for p in one) >= len(frames)  # the boxes are found
     for a, b, frame in zip(one, two, frames, strict=True):
@@ -51,7 +51,7 @@ def test_masks_survive_the_trip_whatever_their_boxes_say():
 
     frame = three_box_scene().render(moving_camera_poses(2)[0])
     cfg = MapConfig()
-    prepared = next(prepared_frames(cfg, None, [frame], workers=1))
+    prepared = FramePreparer(cfg).prepare(frame)
     mask = np.zeros(frame.depth_m.shape, bool)
     mask[10:20, 30:50] = True
     mask[200, 300] = True  # outside the (wrong) box below
@@ -68,12 +68,12 @@ def test_an_error_in_the_child_is_raised_in_the_caller(frames):
     cfg.segmenter.name = "oracle"
     without_ids = [dataclasses.replace(f, extras={}) for f in frames]
     with pytest.raises(InputError, match="no ground-truth instance ids"):
-        list(prepared_frames(cfg, None, without_ids, workers=2))
+        list(prepared_frames(FramePreparer(cfg), without_ids, workers=2))
     assert not mp.active_children()
 
 
 def test_leaving_the_loop_early_stops_the_child(frames):
-    gen = prepared_frames(MapConfig(), None, iter(frames * 5), workers=2, ahead=2)
+    gen = prepared_frames(FramePreparer(MapConfig()), iter(frames * 5), workers=2, ahead=2)
     first = next(gen)
     assert first.frame is frames[0]
     gen.close()

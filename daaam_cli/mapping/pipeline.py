@@ -103,8 +103,7 @@ class MapStep:
 
     def __post_init__(self) -> None:
         self.places_cfg, self.platform_used = resolve_platform(self.cfg.places, self.platform)
-        self.up_context = None if self.up_world is None else tuple(float(v) for v in self.up_world)
-        self.preparer = FramePreparer(self.cfg, self.up_context)  # used when prepare() runs in this process
+        self.preparer = FramePreparer(self.cfg, None if self.up_world is None else tuple(self.up_world))
         association = self.cfg.tracker.association
         if association == "auto":
             association = "ground_truth" if self.cfg.segmenter.name == "oracle" else "botsort"

@@ -56,7 +56,8 @@ class FramePreparer:
 
         cv2.setNumThreads(1)
         self.cfg = cfg
-        context: dict[str, Any] = {} if up_world is None else {"up_world": tuple(float(v) for v in up_world)}
+        self.up_world = None if up_world is None else tuple(float(v) for v in up_world)
+        context: dict[str, Any] = {} if self.up_world is None else {"up_world": self.up_world}
         self.segmenter = make_segmenter(cfg.segmenter, **context)
         self.detector: Any = None
         self.detector_status: dict[str, Any] = {"ran": False, "reason": "map.detector.every_n_frames is 0"}
@@ -100,19 +101,18 @@ def map_workers(requested: int) -> int:
     return max(1, min(2, cores))
 
 
-def prepared_frames(cfg: MapConfig, up_world: tuple[float, ...] | None, frames: Iterable[RGBDFrame] | FrameFile,
-                    workers: int, preparer: FramePreparer | None = None, ahead: int = 4) -> Iterator[PreparedFrame]:
-    """Every frame of ``frames`` prepared, in order. One worker: ``preparer`` (or a new one) in
-    this thread. Two or more: a child process prepares up to ``ahead`` frames before the caller
-    takes them; given a :class:`FrameFile` it also decodes them (and sends them back), otherwise
-    the frames are sent to it. An error in the child is raised here; leaving the loop early
-    stops it."""
+def prepared_frames(preparer: FramePreparer, frames: Iterable[RGBDFrame] | FrameFile, workers: int,
+                    ahead: int = 4) -> Iterator[PreparedFrame]:
+    """Every frame of ``frames`` prepared, in order. One worker: ``preparer`` in this thread.
+    Two or more: a child process with a preparer of the same config (``preparer`` itself stays
+    untouched) prepares up to ``ahead`` frames before the caller takes them; given a
+    :class:`FrameFile` it also decodes them (and sends them back), otherwise the frames are sent
+    to it. An error in the child is raised here; leaving the loop early stops it."""
     if workers <= 1:
-        preparer = preparer or FramePreparer(cfg, up_world)
         for frame in (frames.frames() if isinstance(frames, FrameFile) else frames):
             yield preparer.prepare(frame)
         return
-    yield from _ChildPreparer(cfg, up_world, ahead).run(frames)
+    yield from _ChildPreparer(preparer.cfg, preparer.up_world, ahead).run(frames)
 
 
 @dataclass(frozen=True)
@@ -133,6 +133,11 @@ class FrameFile:
 # -- the child process ----------------------------------------------------------------------------
 
 _END = "end"
+
+
+def _for_transfer(frame: RGBDFrame, cfg: MapConfig) -> RGBDFrame:
+    """The frame without its ground-truth extras unless the oracle segmenter reads them."""
+    return frame if cfg.segmenter.name == "oracle" or not frame.extras else replace(frame, extras={})
 
 
 def _pack(prepared: PreparedFrame) -> tuple[Any, ...]:
@@ -167,10 +172,8 @@ def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, 
     try:
         preparer = FramePreparer(cfg, up_world)
         if source is not None:  # decode here, and send each frame back with its segments
-            keep_extras = cfg.segmenter.name == "oracle"
             for frame in source.frames():
-                packed = _pack(preparer.prepare(frame))
-                outbox.put((packed, frame if keep_extras or not frame.extras else replace(frame, extras={})))
+                outbox.put((_pack(preparer.prepare(frame)), _for_transfer(frame, cfg)))
         else:
             while (frame := inbox.get()) is not None:
                 outbox.put(_pack(preparer.prepare(frame)))
@@ -202,12 +205,11 @@ class _ChildPreparer:
         self.feed_error: list[BaseException] = []
 
     def _feed(self, frames: Iterable[RGBDFrame]) -> None:
-        oracle = self.cfg.segmenter.name == "oracle"  # only it reads the ground-truth extras
         try:
             for frame in frames:  # decoding happens here, off the consuming thread
                 with self.lock:
                     self.sent.append(frame)
-                item = frame if oracle or not frame.extras else replace(frame, extras={})
+                item = _for_transfer(frame, self.cfg)
                 while not self.stop.is_set():
                     try:
                         self.inbox.put(item, timeout=0.1)

@@ -191,7 +191,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         written = 0
         frames = FrameFile(str(frames_path), stride)
         workers = map_workers(cfg.map.workers)
-        for prepared in prepared_frames(cfg.map, step.up_context, frames, workers, step.preparer):
+        for prepared in prepared_frames(step.preparer, frames, workers):
             frame = prepared.frame
             out = step.consume(prepared)
             if n_debug and written < n_debug and frame.index % debug_every == 0:

@@ -204,8 +204,8 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
             state["step"] = step
             size_wh = (first.intrinsics.width, first.intrinsics.height)
             # with two workers the next frames are segmented while this one is tracked and integrated
-            for prepared in prepared_frames(cfg.map, step.up_context, itertools.chain([first], frames),
-                                            map_workers(cfg.map.workers), step.preparer):
+            for prepared in prepared_frames(step.preparer, itertools.chain([first], frames),
+                                            map_workers(cfg.map.workers)):
                 frame = prepared.frame
                 w = frame.index // W
                 if w != current:

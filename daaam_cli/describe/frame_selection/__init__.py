@@ -52,7 +52,8 @@ search with a proof, never with a guess):
 The **anytime** mode (``mode="anytime"``, the describe stage's default at 50 ms per window)
 runs the reductions, the time-order programme and its local search (the incumbent: a
 deterministic function of the window, so every machine selects the same frames), then spends
-the rest of its budget on :func:`~daaam_cli.describe.frame_selection.dual.lagrangian_dual`:
+the rest of its budget on :class:`~daaam_cli.describe.frame_selection.dual.LagrangianDual`
+(whose top-ρ rows after fixed iteration counts also seed local searches):
 the Lagrangian dual of the core, Huber-smoothed and minimised by L-BFGS with continuation,
 which reaches the LP relaxation's value in milliseconds where HiGHS's simplex needs tens; the
 best exact dual value met is the certified bound, so the call can stop at any moment.

@@ -50,15 +50,11 @@ class _SparseDual:
         self.value = core.M[self.ei, self.ej]
         self.w_entry = core.weight[self.ej]
 
-    def scores(self, lam: np.ndarray, kink: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
-        gains = kink(self.value - lam[self.ej])
-        return self.core.linear + np.bincount(self.ei, self.w_entry * gains, self.n_rows)
-
     def exact(self, lam: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """The exact dual at ``lam`` (θ at its optimum), the multipliers it used and the row scores."""
         core = self.core
         lam = np.where(self.served, np.maximum(lam, 0.0), lam)
-        rho = self.scores(lam, lambda z: np.maximum(z, 0.0))
+        rho = core.linear + np.bincount(self.ei, self.w_entry * np.maximum(self.value - lam[self.ej], 0.0), self.n_rows)
         top = np.partition(rho, self.n_rows - core.p)[self.n_rows - core.p :].sum()
         return core.const + float(core.weight @ lam) + float(top), lam, rho
 

@@ -233,6 +233,9 @@ def _solve_highs(
     def good_enough(value: float, bound: float) -> bool:
         return bound - value <= mip_rel_gap * max(abs(value), 1e-12) + 1e-9
 
+    def cutoff_of(value: float) -> float:  # what a bound must beat to matter against an incumbent
+        return value + mip_rel_gap * max(abs(value), 1e-12)
+
     # Incumbent: local search from the time-order programme's selection (and, in the exact
     # mode, from the greedy cover when that programme is far from its own upper bound, i.e.
     # the data are not the drifting-object kind it is built for).
@@ -254,7 +257,7 @@ def _solve_highs(
 
     # Frames that cannot be in any selection better than the incumbent (by the programme's
     # bound with the frame forced in) leave the problem; ``pruned`` bounds what they cut off.
-    cutoff = inc + mip_rel_gap * max(abs(inc), 1e-12)
+    cutoff = cutoff_of(inc)
     row_bound = dp.upper_with[core.frames]
     drop = ~sel & (row_bound < cutoff)
     pruned = float(row_bound[drop].max(initial=-np.inf))
@@ -285,7 +288,7 @@ def _solve_highs(
             cand = _local_search(sub, top)
             if sub.value(cand) > inc:
                 sel, inc = cand, sub.value(cand)
-                cutoff = inc + mip_rel_gap * max(abs(inc), 1e-12)
+                cutoff = cutoff_of(inc)
         dual.run(deadline=t_start + _ANYTIME_SHARE * time_limit_s, target=cutoff)
         bound = min(bound, max(dual.bound, pruned))
         status: Status = "optimal" if good_enough(inc, bound) else "time_limit"
@@ -312,7 +315,7 @@ def _solve_highs(
         return finish(frames_of(sel), "optimal", bound, "lp", solve_time_s=solve_time, **info)
 
     # Lagrangian reduced-cost fixing with the LP multipliers, then branch and bound.
-    cutoff = inc + mip_rel_gap * max(abs(inc), 1e-12)
+    cutoff = cutoff_of(inc)
     top = np.sort(rho)[::-1]
     in_top = np.zeros(rho.size, dtype=bool)
     in_top[np.argsort(-rho, kind="stable")[: sub.p]] = True

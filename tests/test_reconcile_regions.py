@@ -207,3 +207,49 @@ def test_small_region_joins_the_neighbour_it_resembles_not_the_first_found():
     assert out[2] == out[1]
     # large enough: stays a region of its own
     assert len(set(absorb_small_regions(mapping, edges, area, 0.5, weights=w).values())) == 3
+
+
+def _random_fragments(rng, n=60):
+    frags = []
+    for k in range(n):
+        c = rng.uniform(0, 3, 3)
+        size = rng.uniform(0.05, 1.2, 3) * (4.0 if k == 0 else 1.0)  # one large fragment sets the old radius
+        pts = c + rng.uniform(-0.5, 0.5, (int(rng.integers(10, 200)), 3)) * size
+        f = _frag(k, pts.mean(axis=0), size, rng.choice(50, 3, replace=False), rng.normal(size=4), float(k))
+        f.bbox_min_xyz, f.bbox_max_xyz = pts.min(axis=0) + 0.01, pts.max(axis=0) + 0.01  # shifted, as after the factor graph
+        f.points_xyz = pts.astype(np.float32)
+        f.dynamic = bool(k % 17 == 3)
+        frags.append(f)
+    return frags
+
+
+def test_merge_candidates_hold_every_pair_the_merge_test_accepts():
+    from daaam_cli.optimize.reconcile import ReconcileParams, _compatible, merge_candidates
+
+    rng = np.random.default_rng(3)
+    frags = _random_fragments(rng)
+    p = ReconcileParams(min_cosine=-1.0)  # the geometry alone decides
+    accepted = {(i, j) for i in range(len(frags)) for j in range(i + 1, len(frags))
+                if _compatible(frags[i], frags[j], p) is not None}
+    candidates = list(merge_candidates(frags, p))
+    assert candidates == sorted(candidates) and accepted <= set(candidates)
+    assert len(accepted) > 10 and len(candidates) < len(frags) * (len(frags) - 1) / 4  # and it prunes
+
+
+def test_point_shares_are_exact_where_they_matter():
+    from scipy.spatial import cKDTree
+
+    from daaam_cli.optimize.reconcile import _PointSets
+
+    rng = np.random.default_rng(5)
+    frags = _random_fragments(rng, 30)
+    sets = _PointSets(frags, keep_trees=4)
+    for a in range(len(frags)):
+        for b in range(len(frags)):
+            d, _ = cKDTree(np.asarray(frags[b].points_xyz, np.float64)).query(
+                np.asarray(frags[a].points_xyz, np.float64), distance_upper_bound=0.1)
+            exact = float(np.isfinite(d).mean())
+            assert sets.share_near(a, b, 0.1) == exact
+            for least in (0.3, 0.8):  # exact when at least `least`, else some value below it
+                got = sets.share_near(a, b, 0.1, at_least=least)
+                assert got == exact if exact >= least else got < least

@@ -54,6 +54,8 @@ the other's (``same_class_min_inside``): two tracks of one chair, its back and i
 from __future__ import annotations
 
 import heapq
+from collections import OrderedDict
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -215,6 +217,40 @@ def merge_intervals(intervals: list[tuple[float, float]], gap_s: float = 0.0) ->
     return [(s, e) for s, e in out]
 
 
+def merge_candidates(fragments: list[FragmentRecord], p: ReconcileParams) -> Iterator[tuple[int, int]]:
+    """Pairs (i < j, in order) that may pass :func:`_compatible`'s geometric test: static, with
+    features, sizes within ``max_size_ratio``, centroids within reach or boxes overlapping by
+    ``min_box_iou``; everything else it would refuse. Row by row, so memory stays linear in the
+    number of fragments; the exact test is left to ``_compatible`` (the bounds here are a hair
+    looser, never tighter)."""
+    n = len(fragments)
+    if n < 2:
+        return
+    centroids = np.stack([f.centroid_xyz for f in fragments])
+    lo = np.stack([f.bbox_min_xyz for f in fragments])
+    hi = np.stack([f.bbox_max_xyz for f in fragments])
+    ext = np.maximum(hi - lo, 1e-3)
+    side = ext.max(axis=1)
+    volume = np.clip(hi - lo, 0, None).prod(axis=1)
+    ok = np.array([not f.dynamic and f.feature is not None for f in fragments])
+    # the pairs a KD-tree's query_pairs found before (a radius set by the largest fragment)
+    radius = max(p.min_merge_distance_m, p.overlap_factor * float(side.max())) + float(side.max())
+    slack = 1.0 + 1e-9
+    for i in np.flatnonzero(ok[:-1]):
+        rest = slice(i + 1, n)
+        dist = np.linalg.norm(centroids[rest] - centroids[i], axis=1)
+        larger = np.maximum(side[rest], side[i])
+        ratio = larger / np.minimum(side[rest], side[i])
+        reach = np.maximum(p.min_merge_distance_m, p.overlap_factor * larger)
+        inter = np.clip(np.minimum(hi[rest], hi[i]) - np.maximum(lo[rest], lo[i]), 0, None).prod(axis=1)
+        union = volume[rest] + volume[i] - inter
+        iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+        keep = (ok[rest] & (dist <= radius * slack) & (ratio <= p.max_size_ratio * slack)
+                & ((dist <= reach * slack) | (iou >= p.min_box_iou / slack)))
+        for j in np.flatnonzero(keep):
+            yield int(i), int(i + 1 + j)
+
+
 def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams,
                 cp: ClassVoteParams | None = None) -> float | None:
     """Merge score of a pair (higher is better), or None when they must not merge."""
@@ -267,96 +303,157 @@ def _chroma(rgb: np.ndarray | None) -> np.ndarray | None:
     return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
 
 
+class _PointSets:
+    """The fragments' points as float64 arrays, their tight boxes (of the points themselves, which
+    the factor graph's shift does not move, unlike the fragment's box) and KD-trees built on demand
+    and kept for the most recently used fragments only (memory stays bounded)."""
+
+    def __init__(self, fragments: list[FragmentRecord], keep_trees: int = 256):
+        self._fragments = fragments
+        self._points: dict[int, np.ndarray] = {}
+        self._boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._trees: OrderedDict[int, Any] = OrderedDict()
+        self._keep = keep_trees
+
+    def points(self, k: int) -> np.ndarray:
+        pts = self._points.get(k)
+        if pts is None:
+            pts = self._points[k] = np.asarray(self._fragments[k].points_xyz, dtype=np.float64)
+        return pts
+
+    def box(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        box = self._boxes.get(k)
+        if box is None:
+            pts = self.points(k)
+            box = self._boxes[k] = (pts.min(axis=0), pts.max(axis=0))
+        return box
+
+    def tree(self, b: int) -> Any:
+        from scipy.spatial import cKDTree
+
+        tree = self._trees.pop(b, None)
+        if tree is None:
+            tree = cKDTree(self.points(b))
+        self._trees[b] = tree
+        while len(self._trees) > self._keep:
+            self._trees.popitem(last=False)
+        return tree
+
+    def in_reach(self, pts: np.ndarray, b: int, distance_m: float) -> np.ndarray:
+        """Which of these points lie within ``distance_m`` of b's points' box (only they can be
+        that near one of its points; their share bounds the share near them from above)."""
+        lo, hi = self.box(b)
+        reach = distance_m * (1.0 + 1e-9) + 1e-12
+        return ((pts >= lo - reach) & (pts <= hi + reach)).all(axis=1)
+
+    def forget_tree(self, b: int) -> None:
+        self._trees.pop(b, None)
+
+    def share_near(self, a: int, b: int, distance_m: float, at_least: float = 0.0) -> float:
+        """Share of a's points within ``distance_m`` of one of b's points (see :meth:`share_of`)."""
+        return self.share_of(self.points(a), b, distance_m, at_least)
+
+    def share_of(self, pts: np.ndarray, b: int, distance_m: float, at_least: float = 0.0) -> float:
+        """Share of these points within ``distance_m`` of one of b's points: exact when it is at
+        least ``at_least``, else some value below ``at_least``. Only the points within reach of
+        b's points' box can be near them; when too few are, the share is not computed."""
+        inside = self.in_reach(pts, b, distance_m)
+        bound = float(inside.mean())
+        if bound < at_least or not inside.any():
+            return bound
+        d, _ = self.tree(b).query(pts[inside], distance_upper_bound=distance_m)
+        return float(np.isfinite(d).sum() / len(pts))
+
+
+def _inside_shares(lo: np.ndarray, hi: np.ndarray, a: int, margin_m: float) -> np.ndarray:
+    """Share of box a's volume inside each box (widened by ``margin_m``): one row of the n × n
+    matrix, so memory stays linear in the number of fragments."""
+    inter = np.clip(np.minimum(hi[a], hi + margin_m) - np.maximum(lo[a], lo - margin_m), 0, None).prod(axis=1)
+    return inter / np.clip(hi[a] - lo[a], 1e-3, None).prod()
+
+
 def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
                     cp: ClassVoteParams | None = None) -> dict[int, int]:
     """Index of each fragment's part-of parent (see the module docstring); absent when none."""
-    from scipy.spatial import cKDTree
-
     if p.part_min_attached_fraction <= 0:
         return {}
     usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
               and len(f.points_xyz) and f.feature is not None]
     if len(usable) < 2:
         return {}
-    trees: dict[int, Any] = {}
+    sets = _PointSets(fragments)
     chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
-    inter = np.clip(np.minimum(hi[:, None], hi[None] + p.part_box_margin_m)
-                    - np.maximum(lo[:, None], lo[None] - p.part_box_margin_m), 0, None).prod(axis=2)
-    inside = inter / np.clip(hi - lo, 1e-3, None).prod(axis=1)[:, None]  # [a, b]: a's box in b's
-    parents: dict[int, int] = {}
+    size = np.array([len(fragments[k].points_xyz) for k in usable])
+    candidates: dict[int, list[int]] = {}  # parent → the fragments it may be the parent of
     for ia, a in enumerate(usable):
         fa = fragments[a]
-        best: tuple[float, int] | None = None
-        for ib in np.flatnonzero(inside[ia] >= p.part_min_box_inside):
+        larger = (size > size[ia]) | ((size == size[ia]) & (np.arange(len(usable)) > ia))  # parents are larger
+        for ib in np.flatnonzero(larger & (_inside_shares(lo, hi, ia, p.part_box_margin_m) >= p.part_min_box_inside)):
             b = usable[ib]
             fb = fragments[b]
-            if b == a or (len(fb.points_xyz), b) <= (len(fa.points_xyz), a):  # parents are larger
-                continue
             if feature_cosine(fa, fb) < p.part_min_cosine or _class_conflict(fa, fb, cp):
                 continue
             ca, cb = chroma[a], chroma[b]
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
                 continue
-            if b not in trees:
-                trees[b] = cKDTree(np.asarray(fb.points_xyz, dtype=np.float64))
-            d, _ = trees[b].query(np.asarray(fa.points_xyz, dtype=np.float64),
-                                  distance_upper_bound=p.part_attach_distance_m)
-            attached = float(np.isfinite(d).mean())
-            if attached >= p.part_min_attached_fraction and (best is None or attached > best[0]):
-                best = (attached, b)
-        if best is not None:
-            parents[a] = best[1]
-    return parents
+            candidates.setdefault(b, []).append(a)
+    # each fragment's best parent: the largest attached share, the first index among equals. Parents
+    # in index order, so each one's points are indexed once for all its candidate parts.
+    best: dict[int, tuple[float, int]] = {}
+    for b in sorted(candidates):
+        for a in candidates[b]:
+            floor = p.part_min_attached_fraction if a not in best else max(
+                p.part_min_attached_fraction, float(np.nextafter(best[a][0], np.inf)))
+            attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)
+            if attached >= floor:
+                best[a] = (attached, b)
+        sets.forget_tree(b)
+    return {a: b for a, (_, b) in sorted(best.items())}
 
 
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
-                  cp: ClassVoteParams | None = None) -> list[tuple[int, int]]:
+                  cp: ClassVoteParams | None = None,
+                  skip: Callable[[int, int], bool] | None = None) -> Iterator[tuple[int, int]]:
     """Pairs (indices) of static fragments that are one surface tracked twice: their points
     coincide (``twin_min_overlap`` of the smaller's, ``twin_min_overlap_larger`` of the larger's,
     within ``part_attach_distance_m``), their sizes agree (``max_size_ratio``), their colours too
     (``twin_max_chroma_diff``) and their classes do not conflict. Seen in the same frames or not:
-    a revisit after a long gap, or two tracks of one table top."""
-    from scipy.spatial import cKDTree
+    a revisit after a long gap, or two tracks of one table top.
 
+    A generator, in a fixed order: ``skip(a, b)``, asked just before a pair's points are
+    compared, passes over pairs the caller no longer needs (already one group)."""
     if p.twin_min_overlap <= 0:
-        return []
+        return
     usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
               and len(f.points_xyz) >= 10]
     if len(usable) < 2:
-        return []
+        return
     margin = p.part_attach_distance_m
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable]) - margin
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable]) + margin
     side = np.clip(hi - lo - 2 * margin, 1e-3, None).max(axis=1)
     chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
-    trees: dict[int, Any] = {}
+    sets = _PointSets(fragments)
 
-    def share_near(a: int, b: int) -> float:  # share of a's points within the attach distance of b's
-        if b not in trees:
-            trees[b] = cKDTree(np.asarray(fragments[b].points_xyz, dtype=np.float64))
-        d, _ = trees[b].query(np.asarray(fragments[a].points_xyz, dtype=np.float64), distance_upper_bound=margin)
-        return float(np.isfinite(d).mean())
+    def shares(a: int, b: int, least: float) -> bool:  # at least this share of a's points near b's
+        return sets.share_near(a, b, margin, at_least=least) >= least
 
-    candidates = []
     for ia in range(len(usable) - 1):  # row by row: memory stays linear in the number of fragments
         touching = (np.minimum(hi[ia], hi[ia + 1:]) > np.maximum(lo[ia], lo[ia + 1:])).all(axis=1)
         ratio = np.maximum(side[ia] / side[ia + 1:], side[ia + 1:] / side[ia])
-        candidates.extend((ia, ia + 1 + int(j)) for j in np.flatnonzero(touching & (ratio <= p.max_size_ratio)))
-    pairs = []
-    for ia, ib in candidates:
-        a, b = usable[ia], usable[ib]
-        fa, fb = fragments[a], fragments[b]
-        ca, cb = chroma[a], chroma[b]
-        if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.twin_max_chroma_diff:
-            continue
-        if _class_conflict(fa, fb, cp):
-            continue
-        small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
-        if share_near(small, large) >= p.twin_min_overlap and share_near(large, small) >= p.twin_min_overlap_larger:
-            pairs.append((a, b))
-    return pairs
+        for j in np.flatnonzero(touching & (ratio <= p.max_size_ratio)):
+            a, b = usable[ia], usable[ia + 1 + int(j)]
+            fa, fb = fragments[a], fragments[b]
+            ca, cb = chroma[a], chroma[b]
+            if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.twin_max_chroma_diff:
+                continue
+            if _class_conflict(fa, fb, cp) or (skip is not None and skip(a, b)):
+                continue
+            small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
+            if shares(small, large, p.twin_min_overlap) and shares(large, small, p.twin_min_overlap_larger):
+                yield a, b
 
 
 def classes_conflict(wa: dict[str, float], wb: dict[str, float], cp: ClassVoteParams | None) -> bool:
@@ -379,8 +476,6 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
     twice as wide and lies mostly above it (its median height above the leg's top minus
     ``leg_attach_m``); the parent
     may hold the upper part of the legs itself."""
-    from scipy.spatial import cKDTree
-
     if not p.support_merge or not np.isfinite(floor_height_m):
         return {}
     up = np.asarray(up_world, dtype=np.float64)
@@ -396,9 +491,11 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
         lo, hi = np.percentile(ab, [2.0, 98.0], axis=0)
         h2, h50, h98 = np.percentile(h, [2.0, 50.0, 98.0])
         geo[k] = (pts, h, float(np.max(hi - lo)), float(h2), float(h50), float(h98))
-    trees: dict[int, Any] = {}
+    width = np.array([geo[k][2] for k in usable])
+    median = np.array([geo[k][4] for k in usable])
+    sets = _PointSets(fragments)
     parents: dict[int, int] = {}
-    for a in usable:
+    for ia, a in enumerate(usable):
         pts_a, h_a, width_a, bottom_a, _, top_a = geo[a]
         if bottom_a > p.leg_floor_contact_m or width_a > p.leg_max_width_m:
             continue
@@ -406,21 +503,17 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
             continue
         tip = pts_a[h_a >= top_a - 0.05]
         best: tuple[float, int, int] | None = None
-        for b in usable:
-            if b == a:
-                continue
-            pts_b, _, width_b, _, median_b, _ = geo[b]
-            # wider, and mostly at or above the leg's top (a thin top's median is its underside)
-            if width_b < 2.0 * width_a or median_b <= top_a - p.leg_attach_m:
-                continue
+        # wider, and mostly at or above the leg's top (a thin top's median is its underside)
+        wider_above = (width >= 2.0 * width_a) & (median > top_a - p.leg_attach_m)
+        wider_above[ia] = False
+        for ib in np.flatnonzero(wider_above):
+            b = usable[ib]
             if _class_conflict(fragments[a], fragments[b], cp):
                 continue
-            if b not in trees:
-                trees[b] = cKDTree(geo[b][0])
-            d, _ = trees[b].query(tip, distance_upper_bound=p.leg_attach_m)
-            attached = float(np.isfinite(d).mean())
-            if attached >= 0.5 and (best is None or (attached, len(pts_b)) > best[:2]):
-                best = (attached, len(pts_b), b)
+            floor = 0.5 if best is None else max(0.5, best[0])  # an equal share wins on size
+            attached = sets.share_of(tip, b, p.leg_attach_m, at_least=floor)
+            if attached >= floor and (best is None or (attached, len(geo[b][0])) > best[:2]):
+                best = (attached, len(geo[b][0]), b)
         if best is not None:
             parents[a] = best[2]
     return parents
@@ -475,20 +568,16 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     fragments carry class votes) say when votes name a class; ``box_pairs`` (indices) are
     fragments the map's detector saw inside one box together (parts of one object), joined
     like part-of merges unless one is dynamic or their classes differ."""
-    from scipy.spatial import cKDTree
-
     p = params or ReconcileParams()
     n = len(fragments)
     if n == 0:
         return []
-    centroids = np.stack([f.centroid_xyz for f in fragments])
-    extents = np.stack([np.maximum(f.bbox_max_xyz - f.bbox_min_xyz, 1e-3).max() for f in fragments])
-    radius = max(p.min_merge_distance_m, p.overlap_factor * float(extents.max())) + float(extents.max())
-    tree = cKDTree(centroids)
     parent = list(range(n))
     members: dict[int, list[int]] = {i: [i] for i in range(n)}
     frames: dict[int, np.ndarray] = {i: np.asarray(f.frames) for i, f in enumerate(fragments)}
     weights: dict[int, dict[str, float]] = {i: dict(f.class_weights) for i, f in enumerate(fragments)}
+    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {i: (f.bbox_min_xyz, f.bbox_max_xyz)
+                                                       for i, f in enumerate(fragments)}
 
     def conflict(ra: int, rb: int) -> bool:  # the groups' summed votes name different classes
         return classes_conflict(weights[ra], weights[rb], class_params)
@@ -498,6 +587,8 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         members[root].extend(members.pop(child))
         frames[root] = np.union1d(frames[root], frames.pop(child))
         weights[root] = _add_weights(weights[root], weights.pop(child))
+        (amin, amax), (bmin, bmax) = boxes[root], boxes.pop(child)
+        boxes[root] = (np.minimum(amin, bmin), np.maximum(amax, bmax))
 
     def find(x: int) -> int:
         while parent[x] != x:
@@ -516,21 +607,19 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         ra, rb = find(a), find(b)
         if ra != rb and not conflict(ra, rb):
             join(ra, rb)
-    def group_box(r: int) -> tuple[np.ndarray, np.ndarray]:
-        return (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
-                np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0))
 
-    for a, b in surface_twins(fragments, p, class_params):  # one surface tracked twice: co-visibility allowed
+    # one surface tracked twice: co-visibility allowed; pairs already one group are not compared
+    for a, b in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b)):
         ra, rb = find(a), find(b)
         if ra == rb or conflict(ra, rb):
             continue
-        (amin, amax), (bmin, bmax) = group_box(ra), group_box(rb)
+        (amin, amax), (bmin, bmax) = boxes[ra], boxes[rb]
         smaller = min(float((amax - amin).max()), float((bmax - bmin).max()))
         if float((np.maximum(amax, bmax) - np.minimum(amin, bmin)).max()) <= p.twin_max_growth * smaller:
             join(max(ra, rb), min(ra, rb))  # twins are of a size: no blob swallows what it leaked onto
 
     heap: list[tuple[float, int, int]] = []
-    for i, j in sorted(tree.query_pairs(radius)):
+    for i, j in merge_candidates(fragments, p):
         if find(i) == find(j):
             continue
         score = _compatible(fragments[i], fragments[j], p, class_params)

@@ -46,6 +46,24 @@ def test_a_stage_holds_the_lock_while_it_writes_and_leaves_no_file(tmp_path):
     assert run.stage_record("ingest")["peak_rss_mb"] > 10  # the peak memory of the stage, in MB
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the peak window and malloc_trim are Linux's")
+def test_a_stage_s_peak_is_its_own_not_what_an_earlier_stage_left_behind(tmp_path):
+    import numpy as np
+
+    run = RunDir(tmp_path / "run")
+    held = []
+
+    def heavy():  # leaves ~400 MB of freed, fragmented heap (small blocks, every 50th kept)
+        blocks = [np.ones(1000) for _ in range(50_000)]
+        held.extend(blocks[::50])
+        return {}
+
+    run.run_stage("ingest", "fp", [], heavy)
+    run.run_stage("map", "fp", [], dict)
+    assert run.stage_record("ingest")["peak_rss_mb"] > 350
+    assert run.stage_record("map")["peak_rss_mb"] < run.stage_record("ingest")["peak_rss_mb"] - 250
+
+
 def test_a_live_holder_stops_a_second_writer_with_its_name(tmp_path):
     run = tmp_path / "run"
     RunDir(run).run_stage("ingest", "done", [], dict)

@@ -15,6 +15,7 @@ import hashlib
 import json
 import logging
 import shutil
+import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -183,6 +184,7 @@ class RunDir:
                 data["stages"][later]["status"] = "stale"
         self.save(data)
         start = time.perf_counter()
+        release_memory()  # what an earlier stage of this process left is not this stage's peak
         _reset_peak_rss()
         try:
             result = body()
@@ -213,6 +215,22 @@ class RunDir:
             data["stages"][stage]["peak_rss_mb"] = peak
         self.save(data)
         return StageOutcome(stage, False, seconds, result, peak)
+
+
+def release_memory() -> None:
+    """Free what is garbage now and hand the allocator's free pages back to the system (glibc's
+    ``malloc_trim``; elsewhere only the collection), so a stage run after another in one process
+    starts from what is really alive: the fragmented heap of the map stage would otherwise stay
+    resident through every later stage."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
+        except (OSError, AttributeError):  # not glibc (musl has no malloc_trim)
+            pass
 
 
 def _reset_peak_rss() -> None:

@@ -313,6 +313,7 @@ class _PointSets:
         self._points: dict[int, np.ndarray] = {}
         self._boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._trees: OrderedDict[int, Any] = OrderedDict()
+        self._shares: dict[tuple[int, int, float], tuple[float, float]] = {}  # → (share or bound, at_least)
         self._keep = keep_trees
 
     def points(self, k: int) -> np.ndarray:
@@ -350,8 +351,14 @@ class _PointSets:
         self._trees.pop(b, None)
 
     def share_near(self, a: int, b: int, distance_m: float, at_least: float = 0.0) -> float:
-        """Share of a's points within ``distance_m`` of one of b's points (see :meth:`share_of`)."""
-        return self.share_of(self.points(a), b, distance_m, at_least)
+        """Share of a's points within ``distance_m`` of one of b's points (see :meth:`share_of`);
+        remembered, since the part-of and the twin tests ask of the same pairs."""
+        known = self._shares.get((a, b, distance_m))
+        if known is not None and (known[0] >= known[1] or at_least >= known[1]):
+            return known[0]  # exact, or below a floor at most this one
+        share = self.share_of(self.points(a), b, distance_m, at_least)
+        self._shares[(a, b, distance_m)] = (share, at_least)
+        return share
 
     def share_of(self, pts: np.ndarray, b: int, distance_m: float, at_least: float = 0.0) -> float:
         """Share of these points within ``distance_m`` of one of b's points: exact when it is at
@@ -373,7 +380,7 @@ def _inside_shares(lo: np.ndarray, hi: np.ndarray, a: int, margin_m: float) -> n
 
 
 def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
-                    cp: ClassVoteParams | None = None) -> dict[int, int]:
+                    cp: ClassVoteParams | None = None, sets: _PointSets | None = None) -> dict[int, int]:
     """Index of each fragment's part-of parent (see the module docstring); absent when none."""
     if p.part_min_attached_fraction <= 0:
         return {}
@@ -381,7 +388,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
               and len(f.points_xyz) and f.feature is not None]
     if len(usable) < 2:
         return {}
-    sets = _PointSets(fragments)
+    sets = sets or _PointSets(fragments)
     chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
@@ -415,7 +422,8 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
 
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
                   cp: ClassVoteParams | None = None,
-                  skip: Callable[[int, int], bool] | None = None) -> Iterator[tuple[int, int]]:
+                  skip: Callable[[int, int], bool] | None = None,
+                  sets: _PointSets | None = None) -> Iterator[tuple[int, int]]:
     """Pairs (indices) of static fragments that are one surface tracked twice: their points
     coincide (``twin_min_overlap`` of the smaller's, ``twin_min_overlap_larger`` of the larger's,
     within ``part_attach_distance_m``), their sizes agree (``max_size_ratio``), their colours too
@@ -435,7 +443,7 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable]) + margin
     side = np.clip(hi - lo - 2 * margin, 1e-3, None).max(axis=1)
     chroma = {k: _chroma(fragments[k].points_rgb) for k in usable}
-    sets = _PointSets(fragments)
+    sets = sets or _PointSets(fragments)
 
     def shares(a: int, b: int, least: float) -> bool:  # at least this share of a's points near b's
         return sets.share_near(a, b, margin, at_least=least) >= least
@@ -469,7 +477,8 @@ def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | 
 
 
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
-                    p: ReconcileParams, cp: ClassVoteParams | None = None) -> dict[int, int]:
+                    p: ReconcileParams, cp: ClassVoteParams | None = None,
+                    sets: _PointSets | None = None) -> dict[int, int]:
     """Index of each leg's parent (the support merge, see :class:`ReconcileParams`); absent when
     none. A leg stands on the floor, is slender (``leg_max_width_m``, ``leg_min_aspect``), and at
     least half of its top 5 cm lie within ``leg_attach_m`` of a static fragment that is at least
@@ -483,9 +492,10 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
     plane = horizontal_basis(up)
     usable = [k for k, f in enumerate(fragments)
               if not f.dynamic and f.points_xyz is not None and len(f.points_xyz) >= 10]
+    sets = sets or _PointSets(fragments)
     geo: dict[int, tuple[np.ndarray, np.ndarray, float, float, float, float]] = {}
     for k in usable:
-        pts = np.asarray(fragments[k].points_xyz, dtype=np.float64)
+        pts = sets.points(k)
         h = pts @ up - floor_height_m
         ab = pts @ plane.T
         lo, hi = np.percentile(ab, [2.0, 98.0], axis=0)
@@ -493,7 +503,6 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
         geo[k] = (pts, h, float(np.max(hi - lo)), float(h2), float(h50), float(h98))
     width = np.array([geo[k][2] for k in usable])
     median = np.array([geo[k][4] for k in usable])
-    sets = _PointSets(fragments)
     parents: dict[int, int] = {}
     for ia, a in enumerate(usable):
         pts_a, h_a, width_a, bottom_a, _, top_a = geo[a]
@@ -596,9 +605,10 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             x = parent[x]
         return x
 
-    joins = part_of_parents(fragments, p, class_params)
+    sets = _PointSets(fragments)
+    joins = part_of_parents(fragments, p, class_params, sets)
     if up_world is not None and floor_height_m is not None:
-        for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params).items():
+        for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params, sets).items():
             joins.setdefault(a, b)
     for a, b in sorted(box_pairs or []):
         if not (fragments[a].dynamic or fragments[b].dynamic):
@@ -609,7 +619,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             join(ra, rb)
 
     # one surface tracked twice: co-visibility allowed; pairs already one group are not compared
-    for a, b in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b)):
+    for a, b in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b), sets=sets):
         ra, rb = find(a), find(b)
         if ra == rb or conflict(ra, rb):
             continue

@@ -462,11 +462,16 @@ class FragmentAccumulator:
         states.sort(key=lambda s: (s[1].frame_index[0] if s[1].frame_index else 0, s[0]))
         out = []
         for tid, state in states:
-            if len(state.frame_index) < min_obs:
-                continue
-            frag = self._build(tid, state, thr)
-            if frag is not None:
-                out.append(frag)
+            if len(state.frame_index) >= min_obs:
+                frag = self._build(tid, state, thr)
+                if frag is not None:
+                    out.append(frag)
+            # its voxel store is done with (a spilled one was read back): memory holds the fragments
+            # only, not every track's store at once
+            state.store, state.pending = None, []
+            if state.spilled is not None:
+                state.spilled.unlink(missing_ok=True)
+                state.spilled = None
         return out
 
     def _build(self, track_id: int, state: _TrackState, thr: float) -> Fragment | None:

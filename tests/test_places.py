@@ -331,3 +331,33 @@ def test_7scenes_places_on_the_floor(kitchen, up_from):
         # near where the camera went (the kitchen is about 4 m across)
         assert np.min(np.linalg.norm(T[:, :3, 3] - p.centre_xyz, axis=1)) < 3.0
     assert r.grid.traversable.sum() * r.grid.cell_size_m ** 2 > 0.5
+
+
+def test_place_views_are_read_in_frame_order_and_each_place_takes_its_floor_s_colour():
+    from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
+    from daaam_cli.describe.places import describe_places
+    from daaam_cli.models.registry import make_describer
+
+    w, h = 64, 48
+    intr = CameraIntrinsics(40.0, 40.0, 32.0, 24.0, w, h)
+    down = np.diag([1.0, -1.0, -1.0])  # camera looking straight down at the floor (z = 0)
+    poses, frames = [], {}
+    for k in range(90):  # a pass over a red floor (x < 2) and then a blue one
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = down, [0.05 * k, 0.0, 1.5]
+        rgb = np.zeros((h, w, 3), np.uint8)
+        rgb[:] = (200, 30, 30) if 0.05 * k < 2.0 else (30, 30, 200)
+        frames[k] = RGBDFrame(k, k * 10**8, T, intr, rgb, np.full((h, w), 1.5, np.float32), {})
+        poses.append(T)
+    asked = []
+
+    def get_frame(index):
+        asked.append(index)
+        return frames[index]
+
+    out = describe_places([5, 9], np.array([[3.2, 0.0, 0.0], [1.0, 0.0, 0.0]]), np.array([[1.0, 1.0]] * 2),
+                          np.arange(90), np.stack(poses), intr.K, (w, h), get_frame, make_describer(),
+                          np.array([0.0, 0.0, 1.0]), views=3, radius_m=0.3)
+    assert asked == sorted(asked) and len(asked) == 6  # both places' views, in file order
+    assert [p.place_id for p in out] == [5, 9]
+    assert "blue" in out[0].text and "red" in out[1].text and [p.votes for p in out] == [3, 3]

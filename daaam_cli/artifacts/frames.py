@@ -338,8 +338,14 @@ def rewrite_poses(src: Path, dst: Path, config_hash: str, extra: dict[str, Any],
             start += n
 
 
+# what a frame read back needs (the instance images are the map's, through the frame stream)
+_READ_COLUMNS = ("frame_index", "stamp_ns", "T_world_cam", "fx", "fy", "cx", "cy", "width", "height",
+                 "distortion", "rgb_encoding", "rgb_bytes", "depth_encoding", "depth_unit_m", "depth_bytes")
+
+
 class FrameReader:
-    """Random access to single frames of ``frames.parquet`` (caches one row group)."""
+    """Random access to single frames of ``frames.parquet``. It caches one row group (of the
+    columns a frame needs), so reading frames in index order reads each group once."""
 
     def __init__(self, path: Path):
         import pyarrow.parquet as pq
@@ -351,7 +357,9 @@ class FrameReader:
         self._pf = pq.ParquetFile(path)
         sizes = [self._pf.metadata.row_group(k).num_rows for k in range(self._pf.num_row_groups)]
         self._starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        self._cached: tuple[int, dict[str, list[Any]]] | None = None
+        names = set(self._pf.schema_arrow.names)
+        self._columns = [c for c in _READ_COLUMNS if c in names]
+        self._cached: tuple[int, Any] | None = None
         self.num_frames = int(self._starts[-1])
 
     def get(self, frame_index: int) -> RGBDFrame:
@@ -359,16 +367,20 @@ class FrameReader:
             raise ArtifactError(f"frame {frame_index} is not in '{self.path}' ({self.num_frames} frames)")
         group = int(np.searchsorted(self._starts, frame_index, side="right") - 1)
         if self._cached is None or self._cached[0] != group:
-            self._cached = (group, self._pf.read_row_group(group).to_pydict())
-        rows = self._cached[1]
+            self._cached = (group, self._pf.read_row_group(group, columns=self._columns))
+        table = self._cached[1]
         i = frame_index - int(self._starts[group])
-        w, h = rows["width"][i], rows["height"][i]
-        intr = CameraIntrinsics(rows["fx"][i], rows["fy"][i], rows["cx"][i], rows["cy"][i], w, h,
-                                tuple(rows["distortion"][i] or ()))
-        T = np.asarray(rows["T_world_cam"][i], dtype=np.float64).reshape(4, 4)
-        rgb = decode_rgb(rows["rgb_encoding"][i], rows["rgb_bytes"][i], w, h)
-        depth = decode_depth(rows["depth_encoding"][i], rows["depth_bytes"][i], rows["depth_unit_m"][i], w, h)
-        return RGBDFrame(rows["frame_index"][i], int(rows["stamp_ns"][i]), T, intr, rgb, depth, {})
+
+        def value(name: str) -> Any:
+            return table.column(name)[i].as_py()
+
+        w, h = value("width"), value("height")
+        intr = CameraIntrinsics(value("fx"), value("fy"), value("cx"), value("cy"), w, h,
+                                tuple(value("distortion") or ()))
+        T = np.asarray(value("T_world_cam"), dtype=np.float64).reshape(4, 4)
+        rgb = decode_rgb(value("rgb_encoding"), value("rgb_bytes"), w, h)
+        depth = decode_depth(value("depth_encoding"), value("depth_bytes"), value("depth_unit_m"), w, h)
+        return RGBDFrame(value("frame_index"), int(value("stamp_ns")), T, intr, rgb, depth, {})
 
 
 def decode_encoded(frame: EncodedFrame, index: int) -> RGBDFrame:

@@ -86,18 +86,24 @@ def describe_places(place_ids: list[int], floor_xyz: np.ndarray, size_m: np.ndar
     """Describe every place from up to ``views`` frames and take the majority vote."""
     up = np.asarray(up_world, dtype=np.float64)
     up = up / np.linalg.norm(up)
+    looks = [(k, int(traj_frame_index[v])) for k in range(len(place_ids))
+             for v in best_views(floor_xyz[k], traj_T_world_cam, K, size_wh, max_depth_m, views)]
+    found: dict[int, tuple[np.ndarray, int, np.ndarray]] = {}  # look → image, frame index, patch mask
+    for n in sorted(range(len(looks)), key=lambda n: looks[n][1]):  # frames in file order: each read once
+        k, frame_index = looks[n]
+        frame = get_frame(frame_index)
+        mask = floor_patch_mask(frame, floor_xyz[k], up, radius_m)
+        if mask is not None:
+            found[n] = (frame.rgb, frame.index, mask)
     items: list[DescribeItem] = []
     owners: list[tuple[int, int]] = []
-    for k, pid in enumerate(place_ids):
-        for v in best_views(floor_xyz[k], traj_T_world_cam, K, size_wh, max_depth_m, views):
-            frame = get_frame(int(traj_frame_index[v]))
-            mask = floor_patch_mask(frame, floor_xyz[k], up, radius_m)
-            if mask is None:
-                continue
-            sx, sy = (float(s) for s in size_m[k])
-            items.append(DescribeItem(image=frame.rgb, mask=mask, size_xyz_m=np.array([sx, sy, 0.0]),
-                                      height_above_floor_m=0.0, centroid_xyz=floor_xyz[k], kind="floor"))
-            owners.append((pid, frame.index))
+    for n in sorted(found):  # the places' order, as they vote
+        k = looks[n][0]
+        image, frame_index, mask = found[n]
+        sx, sy = (float(s) for s in size_m[k])
+        items.append(DescribeItem(image=image, mask=mask, size_xyz_m=np.array([sx, sy, 0.0]),
+                                  height_above_floor_m=0.0, centroid_xyz=floor_xyz[k], kind="floor"))
+        owners.append((place_ids[k], frame_index))
     texts = describe_all(describer, items, max_batch=max_batch) if items else []
     by_place: dict[int, list[tuple[str, int]]] = {}
     for (pid, fidx), text in zip(owners, texts, strict=True):

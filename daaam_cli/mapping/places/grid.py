@@ -8,6 +8,8 @@ unknown and non-traversable labels of a :class:`~daaam_cli.mapping.places.types.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -15,6 +17,8 @@ import numpy as np
 from daaam_cli.mapping.places.config import PlacesConfig
 from daaam_cli.mapping.places.floor import _unit
 from daaam_cli.mapping.places.types import NON_TRAVERSABLE, TRAVERSABLE, UNKNOWN, TraversabilityGrid
+
+_CHUNK_POINTS = 1 << 20  # obstacle points handled at a time (memory stays flat however many there are)
 
 
 def _grid_axes(up: np.ndarray, points_xyz: np.ndarray, normals_xyz: np.ndarray | None,
@@ -90,27 +94,33 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
 
     ab, h = ab_h(pts)
     relevant = (h >= -cfg.step_height_m) & (h <= cfg.robot_height_m)
-    extra_ab = np.zeros((0, 2))
-    extra_h = np.zeros(0)
+    extra = np.zeros((0, 3)) if obstacle_points_xyz is None else np.asarray(obstacle_points_xyz).reshape(-1, 3)
+
+    def extra_obstacles() -> Iterator[np.ndarray]:  # the fragments' points between step and robot height
+        for start in range(0, len(extra), _CHUNK_POINTS):  # by chunks: millions of points after a long run
+            chunk_ab, chunk_h = ab_h(np.asarray(extra[start:start + _CHUNK_POINTS], dtype=np.float64))
+            yield chunk_ab[(chunk_h > cfg.step_height_m) & (chunk_h <= cfg.robot_height_m)]
+
     extra_floor_ab = np.zeros((0, 2))
     extra_floor_h = np.zeros(0)
-    if obstacle_points_xyz is not None and len(obstacle_points_xyz):
-        extra_ab, extra_h = ab_h(np.asarray(obstacle_points_xyz, dtype=np.float64).reshape(-1, 3))
-        if cfg.fragment_floor:
-            on_floor = np.abs(extra_h) <= cfg.step_height_m
-            extra_floor_ab, extra_floor_h = extra_ab[on_floor], extra_h[on_floor]
-        keep = (extra_h > cfg.step_height_m) & (extra_h <= cfg.robot_height_m)
-        extra_ab, extra_h = extra_ab[keep], extra_h[keep]
+    if cfg.fragment_floor and len(extra):
+        floor_parts = []
+        for start in range(0, len(extra), _CHUNK_POINTS):
+            chunk_ab, chunk_h = ab_h(np.asarray(extra[start:start + _CHUNK_POINTS], dtype=np.float64))
+            on_floor = np.abs(chunk_h) <= cfg.step_height_m
+            floor_parts.append((chunk_ab[on_floor], chunk_h[on_floor]))
+        extra_floor_ab = np.concatenate([a for a, _ in floor_parts])
+        extra_floor_h = np.concatenate([h for _, h in floor_parts])
     cam_ab = np.zeros((0, 2))
     if camera_positions_xyz is not None and len(camera_positions_xyz) and cfg.trajectory_as_floor:
         cam_ab_all, cam_h = ab_h(np.asarray(camera_positions_xyz, dtype=np.float64).reshape(-1, 3))
         cam_ab = cam_ab_all[(cam_h > 0) & (cam_h <= cfg.trajectory_max_height_m)]
-    bound_pts = np.concatenate([ab[relevant], extra_ab, cam_ab])
-    if bound_pts.shape[0] == 0:
-        bound_pts = np.zeros((1, 2))
+    bounds = [(q.min(axis=0), q.max(axis=0)) for q in chain([ab[relevant]], extra_obstacles(), [cam_ab]) if len(q)]
+    if not bounds:
+        bounds = [(np.zeros(2), np.zeros(2))]
     margin = 2 * cell
-    lo = np.floor((bound_pts.min(axis=0) - margin) / cell) * cell
-    hi = bound_pts.max(axis=0) + margin
+    lo = np.floor((np.min([b[0] for b in bounds], axis=0) - margin) / cell) * cell
+    hi = np.max([b[1] for b in bounds], axis=0) + margin
     shape = tuple(int(v) for v in np.maximum(1, np.ceil((hi - lo) / cell)).astype(int))
     if shape[0] * shape[1] > cfg.max_grid_cells:
         raise ValueError(f"traversability grid of {shape[0]}x{shape[1]} cells at {cell} m exceeds "
@@ -131,8 +141,10 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
     flat_f = flat_f[ok_f]
     floor_count = np.bincount(flat_f, minlength=ncell)
     floor_sum = np.bincount(flat_f, weights=hf, minlength=ncell)
-    flat_o, ok_o = cells(np.concatenate([ab[is_obst], extra_ab]))
-    obstacle_count = np.bincount(flat_o[ok_o], minlength=ncell)
+    obstacle_count = np.zeros(ncell, np.int64)
+    for q in chain([ab[is_obst]], extra_obstacles()):
+        flat_o, ok_o = cells(q)
+        obstacle_count += np.bincount(flat_o[ok_o], minlength=ncell)
     floor_count = floor_count.reshape(shape).astype(np.int32)
     obstacle_count = obstacle_count.reshape(shape).astype(np.int32)
     with np.errstate(invalid="ignore", divide="ignore"):

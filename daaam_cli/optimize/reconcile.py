@@ -529,22 +529,19 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
 
 
 def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int, list[int]],
-                              weights: dict[int, dict[str, float]], find: Any, join: Any, p: ReconcileParams,
-                              cp: ClassVoteParams) -> None:
+                              weights: dict[int, dict[str, float]], boxes: dict[int, tuple[np.ndarray, np.ndarray]],
+                              find: Any, join: Any, p: ReconcileParams, cp: ClassVoteParams) -> None:
     """Join groups, co-visible or not, whose summed votes name the same class confidently and whose
     boxes overlap by ``same_class_min_inside`` of the smaller one: two tracks of one chair (its back
     and its seat) seen in the same frames. Two chairs side by side overlap far less. A join whose
     box would be larger than the class's largest plausible side (``CLASS_MAX_SIZE_M``) is refused,
     so joins cannot chain through leaked fragment boxes into a room-sized "chair"."""
     named: dict[int, str] = {}
-    boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for r in sorted(members):
         found = class_name_of(weights[r], cp)
         if found is not None and weights[r].get(found[0], 0.0) >= cp.conflict_min_support and not any(
                 fragments[k].dynamic for k in members[r]):
             named[r] = found[0]
-            boxes[r] = (np.min([fragments[k].bbox_min_xyz for k in members[r]], axis=0),
-                        np.max([fragments[k].bbox_max_xyz for k in members[r]], axis=0))
     by_class: dict[str, list[int]] = {}
     for r, name in named.items():
         by_class.setdefault(name, []).append(r)
@@ -563,8 +560,7 @@ def _join_same_class_overlaps(fragments: list[FragmentRecord], members: dict[int
                     smaller = min(np.clip(amax - amin, 1e-9, None).prod(), np.clip(bmax - bmin, 1e-9, None).prod())
                     joined_side = float((np.maximum(amax, bmax) - np.minimum(amin, bmin)).max())
                     if inter / smaller >= p.same_class_min_inside and joined_side <= largest_m:
-                        join(b, a)
-                        boxes[a] = (np.minimum(amin, bmin), np.maximum(amax, bmax))
+                        join(b, a)  # grows a's box to hold b's
                         changed = True
 
 
@@ -646,7 +642,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         join(rj, ri)
 
     if p.same_class_min_inside > 0 and class_params is not None:
-        _join_same_class_overlaps(fragments, members, weights, find, join, p, class_params)
+        _join_same_class_overlaps(fragments, members, weights, boxes, find, join, p, class_params)
 
     objects = []
     for root in sorted(members, key=lambda r: min(fragments[k].first_seen_s for k in members[r])):

@@ -96,19 +96,19 @@ def build_traversability_grid(points_xyz: np.ndarray, normals_xyz: np.ndarray | 
     relevant = (h >= -cfg.step_height_m) & (h <= cfg.robot_height_m)
     extra = np.zeros((0, 3)) if obstacle_points_xyz is None else np.asarray(obstacle_points_xyz).reshape(-1, 3)
 
+    def extra_chunks() -> Iterator[tuple[np.ndarray, np.ndarray]]:  # by chunks: millions of points after a long run
+        for start in range(0, len(extra), _CHUNK_POINTS):
+            yield ab_h(np.asarray(extra[start:start + _CHUNK_POINTS], dtype=np.float64))
+
     def extra_obstacles() -> Iterator[np.ndarray]:  # the fragments' points between step and robot height
-        for start in range(0, len(extra), _CHUNK_POINTS):  # by chunks: millions of points after a long run
-            chunk_ab, chunk_h = ab_h(np.asarray(extra[start:start + _CHUNK_POINTS], dtype=np.float64))
+        for chunk_ab, chunk_h in extra_chunks():
             yield chunk_ab[(chunk_h > cfg.step_height_m) & (chunk_h <= cfg.robot_height_m)]
 
     extra_floor_ab = np.zeros((0, 2))
     extra_floor_h = np.zeros(0)
     if cfg.fragment_floor and len(extra):
-        floor_parts = []
-        for start in range(0, len(extra), _CHUNK_POINTS):
-            chunk_ab, chunk_h = ab_h(np.asarray(extra[start:start + _CHUNK_POINTS], dtype=np.float64))
-            on_floor = np.abs(chunk_h) <= cfg.step_height_m
-            floor_parts.append((chunk_ab[on_floor], chunk_h[on_floor]))
+        floor_parts = [(a[np.abs(h) <= cfg.step_height_m], h[np.abs(h) <= cfg.step_height_m])
+                       for a, h in extra_chunks()]
         extra_floor_ab = np.concatenate([a for a, _ in floor_parts])
         extra_floor_h = np.concatenate([h for _, h in floor_parts])
     cam_ab = np.zeros((0, 2))

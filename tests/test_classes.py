@@ -412,3 +412,56 @@ def test_same_class_joins_never_grow_an_object_past_its_class_size():
     assert len(merged) > 1
     for o in merged:
         assert (o.bbox_max_xyz - o.bbox_min_xyz).max() <= 1.5 + 1e-9
+
+
+class _ShiftingDetector(_StubDetector):
+    """A person box that moves with the frame index (encoded in the image's grey level): which
+    fragment it covers changes from frame to frame, so the votes' order shapes the classes."""
+
+    def detect(self, image_rgb):
+        self.calls += 1
+        h, w = image_rgb.shape[:2]
+        k = int(image_rgb[0, 0, 0]) % 4
+        box = [[0, 0, w / 2, h]] if k < 2 else [[w / 2, 0, w, h]]
+        return Detections(np.array(box, np.float32), np.array([PERSON if k != 1 else CHAIR], np.int32),
+                          np.array([0.9], np.float32))
+
+
+def test_overlapped_windows_describe_as_one_window_at_a_time():
+    """The stage's pipelined loop (frames read and detected in other threads, geometry made while
+    they load) gives :meth:`DescribeStep.window`'s selections, votes and descriptions."""
+    pytest.importorskip("highspy")
+    from daaam_cli.core.types import CameraIntrinsics, RGBDFrame
+    from daaam_cli.describe.config import DescribeConfig
+    from daaam_cli.describe.context import FragmentGeometry
+    from daaam_cli.describe.pipeline import DescribeStep
+    from daaam_cli.describe.windows import WindowProblem
+
+    h, w = 60, 80
+    K = CameraIntrinsics(fx=50.0, fy=50.0, cx=40.0, cy=30.0, width=w, height=h)
+    frames = {i: RGBDFrame(index=i, stamp_ns=i * 10**8, rgb=np.full((h, w, 3), i, np.uint8),
+                           depth_m=np.ones((h, w), np.float32), intrinsics=K, T_world_cam=np.eye(4))
+              for i in range(24)}
+    masks = {0: _box_mask(h, w, 2, 2, 38, 58), 1: _box_mask(h, w, 50, 10, 70, 30)}
+    rng = np.random.default_rng(3)
+    problems = [WindowProblem(window_index=k, frame_indices=np.arange(4 * k, 4 * k + 4), fragment_ids=np.array([10, 11]),
+                              visible=np.ones((4, 2), bool), quality=rng.uniform(0.2, 1.0, (4, 2)),
+                              obs_row=np.array([[0, 1]] * 4)) for k in range(6)]
+    geo = {fid: FragmentGeometry(np.array([0.4, 0.3, 1.7]), 0.0, 1.7, np.zeros(2), np.ones(2), np.zeros(3))
+           for fid in (10, 11)}
+
+    def described(overlapped: bool):
+        step = DescribeStep(DescribeConfig(), frames.__getitem__, masks.__getitem__, {} if overlapped else geo,
+                            detector=_ShiftingDetector(), detector_status={"ran": True})
+        windows = [(p, p.window_index, p.window_index + 1) for p in problems]
+        if overlapped:
+            step.windows_overlapped(windows, lookahead=2, geometry=lambda: geo)
+        else:
+            for window in windows:
+                step.window(*window)
+        return ([vars(s) for s in step.selections], [vars(v) for v in step.class_votes],
+                [vars(d) for d in step.finish()], step.detected_frames)
+
+    one_at_a_time = described(False)
+    assert one_at_a_time[1] and {v["class_name"] for v in one_at_a_time[1]} == {"person", "chair"}
+    assert described(True) == one_at_a_time

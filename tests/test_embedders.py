@@ -128,3 +128,35 @@ def test_fragment_feature_concatenates_unit_parts_and_records_its_models(minilm)
                                 "image_backend": "color", "image_model": color.model, "image_dim": color.dim,
                                 "dim": 384 + color.dim}
     assert feature_record(minilm).dim == 384
+
+
+def test_the_embedder_process_embeds_bit_for_bit_as_in_this_process(minilm):
+    from daaam_cli.models.embedder_process import TextEmbedderProcess, text_embedder_ahead
+
+    texts = ["a red chair", "a white cup on the dining table, 9 cm tall", "a gray floor", "a red chair"]
+    proc = TextEmbedderProcess(EmbedderConfig())
+    try:
+        remote = proc.embedder()
+        assert isinstance(remote, TextEmbedder)
+        assert (remote.name, remote.model, remote.dim) == (minilm.name, minilm.model, minilm.dim)
+        assert np.array_equal(remote.embed(texts), minilm.embed(texts))  # same model, same threads
+        assert remote.embed([]).shape == (0, 384)
+        assert proc.peak_rss_mb() is None or proc.peak_rss_mb() > 50  # it holds the model
+    finally:
+        proc.close()
+    assert not proc.proc.is_alive()
+    # sentence-transformers is imported in this process (the fixture): it is loaded here, not in a child
+    get, child = text_embedder_ahead(EmbedderConfig())
+    assert child is None and np.array_equal(get().embed(texts), minilm.embed(texts))
+
+
+def test_embedder_process_errors_are_raised_in_the_caller(tmp_path):
+    from daaam_cli.models.embedder_process import TextEmbedderProcess
+
+    proc = TextEmbedderProcess(EmbedderConfig(text_backend="sentence-transformers", text_model_path=str(tmp_path / "x")))
+    try:
+        for _ in range(2):  # the same error every time it is asked for
+            with pytest.raises(ConfigError, match="does not exist"):
+                proc.embedder()
+    finally:
+        proc.close()

@@ -44,3 +44,27 @@ def test_reader_gives_the_streamed_frames_in_any_order_and_reads_each_group_once
         reader.get(k)
     assert [g for g, _ in reads] == [0, 1, 2]  # 4 frames a group: each group once
     assert all("instance_bytes" not in cols for _, cols in reads)  # the map's, never read here
+
+
+def test_row_groups_close_at_a_byte_budget_and_intrinsics_read_no_image(tmp_path):
+    path = tmp_path / "frames.parquet"
+    w, h = 8, 6
+    per_frame = 3 * w * h + 2 * w * h  # raw RGB + raw 16-bit depth
+    with FramesWriter(path, "hash", {}, row_group_frames=64, row_group_bytes=3 * per_frame) as writer:
+        for k in range(10):
+            writer.add(EncodedFrame(k, np.eye(4), CameraIntrinsics(5.0, 6.0, 4.0, 3.0, w, h), "raw_rgb8",
+                                    bytes(3 * w * h), "raw_u16", 0.001, bytes(2 * w * h)))
+    reader = FrameReader(path)
+    assert [reader._pf.metadata.row_group(g).num_rows for g in range(reader._pf.num_row_groups)] == [3, 3, 3, 1]
+    assert [f.index for f in iter_frames(path)] == list(range(10))
+    columns_read = []
+    read_row_group = reader._pf.read_row_group
+
+    def recorded(group, columns=None):
+        columns_read.append(columns)
+        return read_row_group(group, columns=columns)
+
+    reader._pf.read_row_group = recorded
+    assert reader.intrinsics() == CameraIntrinsics(5.0, 6.0, 4.0, 3.0, w, h)
+    assert columns_read and all(c is not None and "rgb_bytes" not in c and "depth_bytes" not in c
+                                for c in columns_read)

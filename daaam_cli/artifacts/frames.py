@@ -160,11 +160,17 @@ def decode_instance(encoding: str, data: bytes, width: int, height: int) -> np.n
 class FramesWriter:
     """Streams :class:`EncodedFrame` s into ``frames.parquet`` (atomic, row-group batches)."""
 
-    def __init__(self, path: Path, config_hash: str, extra: dict[str, Any], row_group_frames: int = 64):
+    def __init__(self, path: Path, config_hash: str, extra: dict[str, Any], row_group_frames: int = 64,
+                 row_group_bytes: int | None = None):
+        """A row group is written once it holds ``row_group_frames`` frames or, with
+        ``row_group_bytes``, once its frames' encoded images reach that many bytes (a random read
+        of one frame decodes its whole group)."""
         header = TableHeader(format=FORMAT, schema_version=SCHEMA_VERSION, config_hash=config_hash, extra=extra)
         self._writer = TableWriter(path, schema(), header)
         self._pending: list[EncodedFrame] = []
+        self._pending_bytes = 0
         self._row_group = max(1, row_group_frames)
+        self._row_group_bytes = row_group_bytes
         self.count = 0
 
     def __enter__(self) -> FramesWriter:
@@ -173,7 +179,9 @@ class FramesWriter:
 
     def add(self, frame: EncodedFrame) -> None:
         self._pending.append(frame)
-        if len(self._pending) >= self._row_group:
+        self._pending_bytes += len(frame.rgb_bytes) + len(frame.depth_bytes) + len(frame.instance_bytes or b"")
+        if len(self._pending) >= self._row_group or (
+                self._row_group_bytes is not None and self._pending_bytes >= self._row_group_bytes):
             self._flush()
 
     def _flush(self) -> None:
@@ -206,6 +214,7 @@ class FramesWriter:
         })
         self.count += len(fs)
         self._pending = []
+        self._pending_bytes = 0
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         if exc_type is None:
@@ -361,6 +370,15 @@ class FrameReader:
         self._columns = [c for c in _READ_COLUMNS if c in names]
         self._cached: tuple[int, Any] | None = None
         self.num_frames = int(self._starts[-1])
+
+    def intrinsics(self) -> CameraIntrinsics:
+        """The first frame's camera, read from the small columns only (no image is decoded)."""
+        if self.num_frames == 0:
+            raise ArtifactError(f"'{self.path}' holds no frames")
+        names = ["fx", "fy", "cx", "cy", "width", "height", "distortion"]
+        row = self._pf.read_row_group(0, columns=[n for n in names if n in self._columns]).slice(0, 1).to_pylist()[0]
+        return CameraIntrinsics(row["fx"], row["fy"], row["cx"], row["cy"], row["width"], row["height"],
+                                tuple(row.get("distortion") or ()))
 
     def get(self, frame_index: int) -> RGBDFrame:
         if not 0 <= frame_index < self.num_frames:

@@ -36,8 +36,12 @@ ingest:
   max_frames: null
   # Keep every n-th synchronised frame.
   stride: 1
-  # Frames per Parquet row group (streaming granularity).
+  # Most frames per Parquet row group of frames.parquet (streaming granularity).
   row_group_frames: 64
+  # A row group of frames.parquet also closes once its frames' encoded images reach this many MB:
+  # reading one frame (describe's selected frames and place views, exports) decodes its whole group,
+  # so at 640x480 with raw images a group holds 4 frames, with JPEG/PNG many more.
+  row_group_mb: 6.0
   # Camera poses: given (from the recording: tf, pose topic, pose files), estimate (RGB-D odometry
   # with loop closure, ignoring any given), auto (given when the recording has them, else estimated).
   poses: auto

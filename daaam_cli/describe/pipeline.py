@@ -11,7 +11,7 @@ embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as wi
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -71,6 +71,14 @@ class WindowStats:
     gap: float
     time_s: float
     method: str
+
+
+@dataclass
+class LoadedFrame:
+    """A selected frame, decoded, with the detector's boxes there (None: no detector)."""
+
+    frame: RGBDFrame
+    dets: Any = None
 
 
 @dataclass
@@ -135,44 +143,113 @@ class DescribeStep:
             return None
         return f"the {name}" if name else "another object"
 
-    def _vote(self, problem: WindowProblem, i: int, frame: RGBDFrame,
+    def _vote(self, problem: WindowProblem, i: int, loaded: LoadedFrame,
               masks: dict[tuple[int, int], np.ndarray]) -> None:
-        """Detect in selected frame row ``i`` and let every fragment visible there vote; the decoded
-        masks are kept in ``masks`` under (row, column) for the describer."""
-        t0 = time.perf_counter()
-        dets = self.detector.detect(frame.rgb)
-        self.detected_frames += 1
+        """Let every fragment visible in selected frame row ``i`` vote for the boxes the detector
+        found there; the decoded masks are kept in ``masks`` under (row, column) for the describer."""
+        frame, dets = loaded.frame, loaded.dets
+        if dets is None or not len(dets):
+            return
         valid = np.isfinite(frame.depth_m) & (frame.depth_m > 0)
-        if len(dets):
-            for j in np.flatnonzero(problem.visible[i]):
-                fid = int(problem.fragment_ids[j])
-                mask = masks[(i, int(j))] = self.get_mask(int(problem.obs_row[i, j]))
-                for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores,
-                                    self.cfg.classes.min_overlap, valid=valid):
-                    self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
-                                                         v.weight, v.score, v.overlap))
-                    self._tally.add(fid, v.class_id, v.weight, frame.index)
-        self.detect_s += time.perf_counter() - t0
+        for j in np.flatnonzero(problem.visible[i]):
+            fid = int(problem.fragment_ids[j])
+            mask = masks[(i, int(j))] = self.get_mask(int(problem.obs_row[i, j]))
+            for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores,
+                                self.cfg.classes.min_overlap, valid=valid):
+                self.class_votes.append(ClassVoteRow(fid, frame.index, v.class_id, dets.classes[v.class_id],
+                                                     v.weight, v.score, v.overlap))
+                self._tally.add(fid, v.class_id, v.weight, frame.index)
 
     def window(self, problem: WindowProblem, start_ns: int, end_ns: int) -> FrameSelection:
         """Select frames of one window and queue its fragments for description."""
+        sel = self.select(problem)
+        self.describe_window(problem, sel, start_ns, end_ns, self.load(problem, sel))
+        return sel
+
+    def windows_overlapped(self, windows: Iterable[tuple[WindowProblem, int, int]], lookahead: int = 3,
+                           geometry: Callable[[], dict[int, FragmentGeometry]] | None = None) -> None:
+        """:meth:`window` for each (problem, start ns, end ns), pipelined: the frames of the next
+        ``lookahead`` windows are read in a second thread and the detector runs on them in a third
+        (frame decoding and the forward pass release the GIL) while this thread describes. Votes
+        and descriptions are made in window order, in this thread, so the result is
+        :meth:`window`'s. ``get_frame`` and the detector are each used from one thread, one call at
+        a time. ``geometry``, when given, makes the fragments' 3D context (:meth:`set_geometry`)
+        just before the first window is described, while the first frames load."""
+        from collections import deque
+        from concurrent.futures import Future, ThreadPoolExecutor
+
+        pending: deque[tuple[WindowProblem, FrameSelection, int, int, Future]] = deque()
+
+        def describe_next() -> None:
+            nonlocal geometry
+            if geometry is not None:
+                self.set_geometry(geometry())
+                geometry = None
+            problem, sel, start_ns, end_ns, loaded = pending.popleft()
+            self.describe_window(problem, sel, start_ns, end_ns, loaded.result())
+
+        with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-read") as reading, \
+                ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-detect") as detecting:
+            for problem, start_ns, end_ns in windows:
+                sel = self.select(problem)
+                frames = reading.submit(self.read, problem, sel)
+                pending.append((problem, sel, start_ns, end_ns,
+                                detecting.submit(lambda frames=frames: self.detect(frames.result()))))
+                if len(pending) > max(lookahead, 0):
+                    describe_next()
+            while pending:
+                describe_next()
+        if geometry is not None:  # no window at all
+            self.set_geometry(geometry())
+
+    def select(self, problem: WindowProblem) -> FrameSelection:
+        """The window's frame selection (eq. 1, 2), recorded in :attr:`windows`."""
         how = self.cfg.selection
         sel = select_frames(problem.visible, problem.quality, slack=self.cfg.slack, mode=how.mode,
                             time_limit_s=how.limit_s, solver=how.solver)
         self.windows.append(WindowStats(problem.window_index, len(problem.frame_indices), len(problem.fragment_ids),
                                         sel.k_star, len(sel.frames), sel.status, sel.gap, sel.time_s, sel.method))
+        return sel
+
+    def load(self, problem: WindowProblem, sel: FrameSelection) -> dict[int, LoadedFrame]:
+        """The frames a window's description needs, with the detector's boxes there (see :meth:`read`)."""
+        return self.detect(self.read(problem, sel))
+
+    def read(self, problem: WindowProblem, sel: FrameSelection) -> dict[int, RGBDFrame]:
+        """The frames a window's description needs (row → frame): with a detector every selected
+        frame, without one the frames some fragment is described in. Each is decoded once for the
+        detector and the describer."""
+        rows = {int(i) for i in sel.assignment if i >= 0}
+        if self.detector is not None:
+            rows |= {int(i) for i in sel.frames}
+        return {i: self.get_frame(int(problem.frame_indices[i])) for i in sorted(rows)}
+
+    def detect(self, frames: dict[int, RGBDFrame]) -> dict[int, LoadedFrame]:
+        """The detector's boxes in each frame (none without a detector)."""
+        loaded = {}
+        for i, frame in frames.items():
+            dets = None
+            if self.detector is not None:
+                t0 = time.perf_counter()
+                dets = self.detector.detect(frame.rgb)
+                self.detect_s += time.perf_counter() - t0
+                self.detected_frames += 1
+            loaded[i] = LoadedFrame(frame, dets)
+        return loaded
+
+    def describe_window(self, problem: WindowProblem, sel: FrameSelection, start_ns: int, end_ns: int,
+                        loaded: dict[int, LoadedFrame]) -> None:
+        """Votes of the window's detections, then its fragments queued for description (the class
+        each one's votes name so far goes with it)."""
         by_frame: dict[int, list[int]] = {}
         for j, i in enumerate(sel.assignment):
             if i >= 0:
                 by_frame.setdefault(int(i), []).append(j)
-        frames: dict[int, RGBDFrame] = {}  # each selected frame decoded once for detector and describer
         masks: dict[tuple[int, int], np.ndarray] = {}
-        if self.detector is not None:
-            for i in sorted({int(i) for i in sel.frames} | set(by_frame)):
-                frames[i] = self.get_frame(int(problem.frame_indices[i]))
-                self._vote(problem, i, frames[i], masks)
+        for i in sorted(loaded):
+            self._vote(problem, i, loaded[i], masks)
         for i, cols in sorted(by_frame.items()):
-            frame = frames.get(i) or self.get_frame(int(problem.frame_indices[i]))
+            frame = loaded[i].frame
             for j in cols:
                 fid = int(problem.fragment_ids[j])
                 q = float(problem.quality[i, j])
@@ -190,7 +267,6 @@ class DescribeStep:
                 if item.class_name is not None and self._names_classes:
                     self._twin_of[self.queue.submit(replace(item, class_name=None))] = key
         self._collect(self.queue.flush())
-        return sel
 
     def _collect(self, results: list[Any]) -> None:
         for r in results:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -58,41 +59,16 @@ def fragment_geometries(frags: Any, up: np.ndarray, floor_h: float | None) -> di
             for k, fid in enumerate(frag_ids)}
 
 
-def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, descriptions: list[Any],
-                       get_mask_of: Any, t0: float) -> dict[str, Any]:
-    """Place descriptions, embeddings and every describe/ artifact, from finished window
-    descriptions (shared by the batch stage and the realtime runner).
-
-    ``get_mask_of(description) -> (H, W) bool`` gives the mask a description was made from.
-    """
-    import pyarrow as pa
-
+def _embed_descriptions(cfg: Any, descriptions: list[Any], reader: Any, get_mask_of: Any,
+                        text_embedder: Any = None) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int]:
+    """(text embedder, features, class-free features, feature record, distinct texts) of the
+    descriptions: each distinct text is embedded once, the one search compares (with the class)
+    and the one reconciliation compares (without), with the image embedder's part when there is one."""
     from daaam_cli.core.classes import embedding_text
-    from daaam_cli.describe.places import describe_places
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
-    from daaam_cli.models.registry import make_describer
 
-    t_desc = time.perf_counter()
-    m = load_map(run)
-    reader = frames_artifact.FrameReader(run / layout.FRAMES)
-    first = reader.get(0)
-    size_wh = (first.intrinsics.width, first.intrinsics.height)
-    up = np.asarray(m["places_extra"].get("up_world") or [0, 0, 1], dtype=np.float64)
-    traj_frames = _col(m["traj"], "frame_index")
-    traj_T = np.asarray(m["traj"].column("T_world_cam").to_pylist(), dtype=np.float64).reshape(-1, 4, 4)
-    place_ids = _col(m["places"], "place_id").astype(int).tolist()
-    floor_xyz = np.asarray(m["places"].column("floor_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
-    place_size = np.asarray(m["places"].column("size_m").to_pylist(), dtype=np.float64).reshape(-1, 2)
-    place_desc = describe_places(place_ids, floor_xyz, place_size, traj_frames, traj_T, first.intrinsics.K,
-                                 size_wh, reader.get, make_describer(cfg.describe.describer), up,
-                                 cfg.describe.place_views, cfg.describe.place_patch_radius_m,
-                                 cfg.describe.place_max_depth_m, cfg.describe.describer.max_batch)
-    t_places = time.perf_counter()
-
-    text_emb = make_text_embedder(cfg.describe.embedder)
+    text_emb = make_text_embedder(cfg.describe.embedder) if text_embedder is None else text_embedder()
     image_emb = make_image_embedder(cfg.describe.embedder)
-    record = feature_record(text_emb, image_emb).to_dict()
-    texts = [d.text for d in descriptions]
     seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
     match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
     unique = sorted(set(seen) | set(match))  # many descriptions read alike: embed each text once
@@ -105,14 +81,73 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         feats = fragment_feature(text_vecs, image_vecs)
         match_feats = fragment_feature(match_vecs, image_vecs)
     else:
-        feats = fragment_feature(text_vecs) if texts else text_vecs
-        match_feats = fragment_feature(match_vecs) if texts else match_vecs
+        feats = fragment_feature(text_vecs) if descriptions else text_vecs
+        match_feats = fragment_feature(match_vecs) if descriptions else match_vecs
+    return text_emb, feats, match_feats, feature_record(text_emb, image_emb).to_dict(), len(unique)
+
+
+def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, descriptions: list[Any],
+                       get_mask_of: Any, t0: float, m: dict[str, Any] | None = None,
+                       text_embedder: Any = None) -> dict[str, Any]:
+    """Place descriptions, embeddings and every describe/ artifact, from finished window
+    descriptions (shared by the batch stage and the realtime runner).
+
+    ``get_mask_of(description) -> (H, W) bool`` gives the mask a description was made from;
+    ``m``: the map's tables as :func:`load_map` reads them (read here when not given);
+    ``text_embedder``: a callable giving the text embedder (default: loaded here, see
+    :func:`daaam_cli.models.embedder_process.text_embedder_ahead`). The places are described in
+    a second thread while the descriptions are embedded.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import pyarrow as pa
+
+    from daaam_cli.core.classes import embedding_text
+    from daaam_cli.describe.places import describe_places
+    from daaam_cli.models.registry import make_describer
+
+    t_desc = time.perf_counter()
+    m = load_map(run) if m is None else m
+    reader = frames_artifact.FrameReader(run / layout.FRAMES)
+    intrinsics = reader.intrinsics()
+    size_wh = (intrinsics.width, intrinsics.height)
+    up = np.asarray(m["places_extra"].get("up_world") or [0, 0, 1], dtype=np.float64)
+    traj_frames = _col(m["traj"], "frame_index")
+    traj_T = np.asarray(m["traj"].column("T_world_cam").to_pylist(), dtype=np.float64).reshape(-1, 4, 4)
+    place_ids = _col(m["places"], "place_id").astype(int).tolist()
+    floor_xyz = np.asarray(m["places"].column("floor_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
+    place_size = np.asarray(m["places"].column("size_m").to_pylist(), dtype=np.float64).reshape(-1, 2)
+    place_s = [0.0]
+
+    def places() -> list[Any]:  # its own frame reader: the image embedder may read frames meanwhile
+        t = time.perf_counter()
+        found = describe_places(place_ids, floor_xyz, place_size, traj_frames, traj_T, intrinsics.K, size_wh,
+                                frames_artifact.FrameReader(run / layout.FRAMES).get,
+                                make_describer(cfg.describe.describer), up, cfg.describe.place_views,
+                                cfg.describe.place_patch_radius_m, cfg.describe.place_max_depth_m,
+                                cfg.describe.describer.max_batch)
+        place_s[0] = time.perf_counter() - t
+        return found
+
+    with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-places") as pool:
+        placing = pool.submit(places)
+        t_emb0 = time.perf_counter()
+        text_emb, feats, match_feats, record, n_unique = _embed_descriptions(cfg, descriptions, reader, get_mask_of,
+                                                                             text_embedder)
+        t_emb1 = time.perf_counter()
+        place_desc = placing.result()
+    texts = [d.text for d in descriptions]
+    seen = [embedding_text(d.text, d.class_name) for d in descriptions]
+    match = [d.match_text or d.text for d in descriptions]
     place_texts = [p.text for p in place_desc]
+    t_place_emb = time.perf_counter()
     place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
-    t_emb = time.perf_counter()
-    n_embedded = len(unique) + len(place_texts)
+    embed_s = (t_emb1 - t_emb0) + (time.perf_counter() - t_place_emb)
+    n_embedded = n_unique + len(place_texts)
     embedding = {"texts": len(seen) + len(match) + len(place_texts), "distinct_texts": n_embedded,
-                 "ms_per_text": round(1e3 * (t_emb - t_places) / n_embedded, 3) if n_embedded else 0.0}
+                 "ms_per_text": round(1e3 * embed_s / n_embedded, 3) if n_embedded else 0.0}
+    if callable(getattr(text_emb, "peak_rss_mb", None)):  # it runs in a child process: its memory
+        embedding["process_peak_rss_mb"] = text_emb.peak_rss_mb()
 
     def header(fmt: str) -> TableHeader:
         return TableHeader(fmt, SCHEMA_VERSION, config_hash=section_hash,
@@ -184,8 +219,8 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
             "statuses": sorted({w.status for w in step.windows}),
         },
         "timings_s": {"select_and_describe": round(t_desc - t0, 3), "detect": round(step.detect_s, 3),
-                      "places": round(t_places - t_desc, 3),
-                      "embed": round(t_emb - t_places, 3)},
+                      "places": round(place_s[0], 3), "embed": round(embed_s, 3),
+                      "places_and_embed": round(time.perf_counter() - t_desc, 3)},
         "window_stats": [vars(w) for w in step.windows],
     }
     write_json_atomic(run / layout.DESCRIBE_SUMMARY, summary)
@@ -206,17 +241,16 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     fingerprint = describe_fingerprint(cfg, map_record.get("fingerprint"))
 
     def body() -> dict[str, Any]:
-        from daaam_cli.models.embedder import prefetch_text_embedder
+        from daaam_cli.models.embedder_process import text_embedder_ahead
 
         t0 = time.perf_counter()
-        prefetch_text_embedder(cfg.describe.embedder)  # loads while the windows are described
+        text_embedder, _ = text_embedder_ahead(cfg.describe.embedder)  # loads while the windows are described
         m = load_map(run)
         obs, frags = m["obs"], m["frags"]
         reader = frames_artifact.FrameReader(run / layout.FRAMES)
-        first = reader.get(0)
-        size_wh = (first.intrinsics.width, first.intrinsics.height)
+        intrinsics = reader.intrinsics()
+        size_wh = (intrinsics.width, intrinsics.height)
         up = np.asarray(m["places_extra"].get("up_world") or [0, 0, 1], dtype=np.float64)
-        geometry = fragment_geometries(frags, up, m["places_extra"].get("floor_height_m"))
         obs_frame = _col(obs, "frame_index")
         obs_frag = _col(obs, "fragment_id")
         obs_box = np.asarray(obs.column("box_xyxy").to_pylist(), dtype=np.float64).reshape(-1, 4)
@@ -234,20 +268,26 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             mv = read_table(run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR)
             prior = list(zip(mv.column("fragment_id").to_pylist(), mv.column("class_id").to_pylist(),
                              mv.column("weight").to_pylist(), mv.column("frame_index").to_pylist(), strict=True))
-        step = DescribeStep(cfg.describe, reader.get, get_mask, geometry, prior_votes=prior)
+        step = DescribeStep(cfg.describe, reader.get, get_mask, {}, prior_votes=prior)
         num_frames = int(traj_frames.max()) + 1 if len(traj_frames) else 0
-        for w, (start, stop) in enumerate(window_bounds(num_frames, cfg.describe.window_frames)):
-            problem = build_window(w, start, stop, obs_frame, obs_frag, obs_box, obs_area, size_wh,
-                                   cfg.describe.alpha, cfg.describe.min_area_px, cfg.describe.min_obs_in_window)
-            if problem.visible.size == 0:
-                continue
-            in_win = (traj_frames >= start) & (traj_frames < stop)
-            step.window(problem, int(traj_stamps[in_win].min()), int(traj_stamps[in_win].max()))
+
+        def windows() -> Iterator[tuple[Any, int, int]]:
+            for w, (start, stop) in enumerate(window_bounds(num_frames, cfg.describe.window_frames)):
+                problem = build_window(w, start, stop, obs_frame, obs_frag, obs_box, obs_area, size_wh,
+                                       cfg.describe.alpha, cfg.describe.min_area_px, cfg.describe.min_obs_in_window)
+                if problem.visible.size:
+                    in_win = (traj_frames >= start) & (traj_frames < stop)
+                    yield problem, int(traj_stamps[in_win].min()), int(traj_stamps[in_win].max())
+
+        # the next windows' frames load and are detected while one is described; the fragments'
+        # geometry is made while the first ones load
+        step.windows_overlapped(windows(), geometry=lambda: fragment_geometries(
+            frags, up, m["places_extra"].get("floor_height_m")))
         descriptions = step.finish()
 
         def mask_of(d: Any) -> np.ndarray:
             return get_mask(int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0]))
 
-        return describe_and_write(run, cfg, section_hash, step, descriptions, mask_of, t0)
+        return describe_and_write(run, cfg, section_hash, step, descriptions, mask_of, t0, m, text_embedder)
 
     return run.run_stage("describe", fingerprint, OUTPUTS, body, force=force)

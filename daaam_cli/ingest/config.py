@@ -36,7 +36,12 @@ class IngestConfig:
         "Frame rate assumed for dataset folders that carry no time stamps (7-Scenes, Replica, ICL)."))
     max_frames: int | None = field(default=None, metadata=doc("Stop after this many frames (None: all)."))
     stride: int = field(default=1, metadata=doc("Keep every n-th synchronised frame."))
-    row_group_frames: int = field(default=64, metadata=doc("Frames per Parquet row group (streaming granularity)."))
+    row_group_frames: int = field(default=64, metadata=doc(
+        "Most frames per Parquet row group of frames.parquet (streaming granularity)."))
+    row_group_mb: float = field(default=6.0, metadata=doc(
+        "A row group of frames.parquet also closes once its frames' encoded images reach this many MB: "
+        "reading one frame (describe's selected frames and place views, exports) decodes its whole group, "
+        "so at 640x480 with raw images a group holds 4 frames, with JPEG/PNG many more."))
     poses: str = field(default="auto", metadata=doc(
         "Camera poses: given (from the recording: tf, pose topic, pose files), estimate (RGB-D odometry with "
         "loop closure, ignoring any given), auto (given when the recording has them, else estimated)."))

@@ -112,7 +112,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
         # Estimated poses are known only when all frames have been tracked (loop closure): the
         # frames go to a staging file first and are rewritten with their poses.
         target = run / (layout.FRAMES_UNPOSED if estimate is not None else layout.FRAMES)
-        with frames_artifact.FramesWriter(target, section_hash, extra, cfg.ingest.row_group_frames) as writer:
+        with frames_artifact.FramesWriter(target, section_hash, extra, cfg.ingest.row_group_frames,
+                                          int(cfg.ingest.row_group_mb * 1e6)) as writer:
             for frame in source.frames():
                 check(frame)
                 seen += 1

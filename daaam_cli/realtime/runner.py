@@ -289,9 +289,9 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     source_info = open_source(Path(src), cfg.ingest).info
     state["up_world"] = source_info.up_world
     state["platform"] = source_info.platform
-    from daaam_cli.models.embedder import prefetch_text_embedder
+    from daaam_cli.models.embedder_process import text_embedder_ahead
 
-    prefetch_text_embedder(cfg.describe.embedder)  # ready when the last window is described
+    text_embedder, _ = text_embedder_ahead(cfg.describe.embedder)  # ready when the last window is described
     for t in threads:
         t.start()
     try:
@@ -339,18 +339,19 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
                              detector_status={"ran": False, "reason": "no window reached the describer"})
 
     def describe_body() -> dict[str, Any]:
-        obs = ds.load_map(run)["obs"]
+        m = ds.load_map(run)
+        obs = m["obs"]
         obs_frame = np.asarray(obs.column("frame_index").to_pylist())
         obs_frag = np.asarray(obs.column("fragment_id").to_pylist())
-        first = frames_artifact.FrameReader(run / layout.FRAMES).get(0)
+        intrinsics = frames_artifact.FrameReader(run / layout.FRAMES).intrinsics()
 
         def mask_of(d: Any) -> np.ndarray:
             row = int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0])
             return mt.decode_mask(obs.column("mask_box")[row].as_py(), obs.column("mask_png")[row].as_py(),
-                                  first.intrinsics.height, first.intrinsics.width)
+                                  intrinsics.height, intrinsics.width)
 
         return {**ds.describe_and_write(run, cfg, config_hash(cfg.describe), dstep, descriptions, mask_of,
-                                        t_start), "realtime": True}
+                                        t_start, m, text_embedder), "realtime": True}
 
     run.run_stage("describe", ds.describe_fingerprint(cfg, map_fp), ds.OUTPUTS, describe_body, force=True)
     from daaam_cli.batch import stage_runner

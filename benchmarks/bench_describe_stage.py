@@ -1,16 +1,21 @@
 """The describe stage on the demo apartment: this checkout against a baseline revision, in one run.
 
-    .venv/bin/python benchmarks/bench_describe_stage.py [--baseline e72ec08] [--rounds 3] [--work DIR]
+    .venv/bin/python benchmarks/bench_describe_stage.py [--baseline e72ec08] [--rounds 2] [--work DIR]
 
 The baseline is the code before the issue on long recordings and speed (``e72ec08``), taken with
-``git archive`` into the work folder and run with the same interpreter. Each version runs ``daaam
-run`` on the same recording (the demo apartment, ``daaam sim --preset apartment --seed 1`` as
-``make demo``, unless ``--recording``), so each describes from its own ingest, as a user gets it.
-Then ``daaam describe --force`` runs ``--rounds`` times per version, the versions alternating (never
-at the same time: this machine is noisy, so the figure to read is the ratio). Printed: the describe
-stage's seconds per round and median, the speed-up, the stage's peak memory, and whether the
-descriptions (texts and features) are the same. The baseline predates the anytime frame selection,
-so the comparison of texts is also made with ``describe.selection.mode=exact`` in this checkout.
+``git archive`` into the work folder and run with the same interpreter. The recording is the demo
+apartment (``daaam sim --preset apartment --seed 1``, as ``make demo``) unless ``--recording``.
+Two measurements, each ``--rounds`` times with the versions alternating (never at the same time:
+this machine is noisy, so the figure to read is the ratio):
+
+* **demo**: ``daaam run --force`` of each version, as ``make demo`` runs it; the describe stage's
+  seconds from ``run.json``.
+* **alone**: ``daaam describe --force`` on that run folder: the stage in a process of its own.
+
+Then the descriptions: the baseline describes a copy of this checkout's map (with the baseline's
+own frames.parquet, the same frames in its row groups), and this checkout describes it with
+``describe.selection.mode=exact`` (the baseline predates the anytime selection): texts and features
+must be the same. The default (anytime) selection's texts are compared too, for information.
 """
 
 from __future__ import annotations
@@ -53,10 +58,25 @@ def same_descriptions(a: Path, b: Path) -> str:
     return f"{texts} of {ta.num_rows} texts equal, features differ by at most {diff:.3g}"
 
 
+def copy_run(src: Path, dst: Path) -> Path:
+    shutil.rmtree(dst, ignore_errors=True)
+    shutil.copytree(src, dst)
+    return dst
+
+
+def table(title: str, seconds: dict[str, list[float]]) -> float:
+    print(f"\n{title}\n\n| code | describe s (median) | rounds |\n|---|---|---|")
+    for name, values in seconds.items():
+        print(f"| {name} | {statistics.median(values):.1f} | {', '.join(f'{v:.1f}' for v in values)} |")
+    speedup = statistics.median(seconds["baseline"]) / statistics.median(seconds["this checkout"])
+    print(f"\nspeed-up (baseline / this checkout): {speedup:.2f}x")
+    return speedup
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="e72ec08", help="git revision of the baseline code")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--recording", type=Path, default=None, help="default: the demo apartment, simulated here")
     ap.add_argument("--work", type=Path, default=None, help="keep recordings and runs here (reused when there)")
     args = ap.parse_args()
@@ -74,33 +94,36 @@ def main() -> None:
         if not recording.is_file():
             daaam(REPO, "sim", "--out", work / "sim", "--preset", "apartment", "--seed", "1")
     versions = {"baseline": base_code, "this checkout": REPO}
-    runs = {name: work / ("run_baseline" if name == "baseline" else "run_now") for name in versions}
-    for name, code in versions.items():
-        daaam(code, "run", recording.resolve(), "--out", runs[name])  # a no-op when it finished before
-    seconds: dict[str, list[float]] = {name: [] for name in versions}
+    runs = {"baseline": work / "run_baseline", "this checkout": work / "run_now"}
+    demo: dict[str, list[float]] = {name: [] for name in versions}
+    alone: dict[str, list[float]] = {name: [] for name in versions}
     peaks: dict[str, list[float]] = {name: [] for name in versions}
+    for r in range(args.rounds):
+        for name, code in versions.items():
+            daaam(code, "run", recording.resolve(), "--out", runs[name], "--force")
+            demo[name].append(float(describe_record(runs[name])["seconds"]))
+            print(f"round {r + 1}: {name:14s} daaam run: describe {demo[name][-1]:6.1f} s", flush=True)
     for r in range(args.rounds):
         for name, code in versions.items():
             daaam(code, "describe", runs[name], "--force")
             rec = describe_record(runs[name])
-            seconds[name].append(float(rec["seconds"]))
+            alone[name].append(float(rec["seconds"]))
             peaks[name].append(float(rec.get("peak_rss_mb") or 0.0))
-            print(f"round {r + 1}: {name:14s} describe {seconds[name][-1]:6.1f} s", flush=True)
-    print()
-    print("| code | describe s (median of rounds) | rounds | peak MB |")
-    print("|---|---|---|---|")
-    for name in versions:
-        rounds = ", ".join(f"{s:.1f}" for s in seconds[name])
-        peak = f"{max(peaks[name]):.0f}" if any(peaks[name]) else "-"
-        print(f"| {name} | {statistics.median(seconds[name]):.1f} | {rounds} | {peak} |")
-    speedup = statistics.median(seconds["baseline"]) / statistics.median(seconds["this checkout"])
-    print(f"\nspeed-up (baseline / this checkout): {speedup:.2f}x")
-    print(f"default config against the baseline: {same_descriptions(runs['baseline'], runs['this checkout'])}")
-    exact = work / "run_now_exact"
-    shutil.rmtree(exact, ignore_errors=True)
-    shutil.copytree(runs["this checkout"], exact)
+            print(f"round {r + 1}: {name:14s} daaam describe: {alone[name][-1]:6.1f} s", flush=True)
+    table("In the demo (`daaam run`):", demo)
+    table("Alone (`daaam describe --force`):", alone)
+    summary = json.loads((runs["this checkout"] / "describe" / "summary.json").read_text())
+    print(f"\nthis checkout: peak {max(peaks['this checkout']):.0f} MB in the stage's process, "
+          f"{summary['embedding'].get('process_peak_rss_mb')} MB in the embedder's; "
+          f"{summary['embedding']['distinct_texts']} distinct of {summary['embedding']['texts']} texts, "
+          f"{summary['embedding']['ms_per_text']} ms per text")
+    one_map = copy_run(runs["this checkout"], work / "run_same_map_baseline")
+    shutil.copy2(runs["baseline"] / "ingest" / "frames.parquet", one_map / "ingest" / "frames.parquet")
+    daaam(base_code, "describe", one_map, "--force")
+    exact = copy_run(runs["this checkout"], work / "run_same_map_exact")
     daaam(REPO, "describe", exact, "--force", "--set", "describe.selection.mode=exact")
-    print(f"selection exact (as the baseline) against the baseline: {same_descriptions(runs['baseline'], exact)}")
+    print(f"one map, selection exact in both: {same_descriptions(one_map, exact)}")
+    print(f"one map, this checkout's default (anytime) selection: {same_descriptions(one_map, runs['this checkout'])}")
 
 
 if __name__ == "__main__":

@@ -37,6 +37,12 @@ def stage_runner(name: str) -> Callable[..., StageOutcome]:
     return run_export
 
 
+def _start_text_embedder(cfg: Any) -> None:
+    from daaam_cli.models.embedder_process import text_embedder_ahead
+
+    text_embedder_ahead(cfg.describe.embedder)
+
+
 def run_pipeline(src: Path, out: Path, cfg: Any, force: bool = False,
                  on_stage: Callable[[str, str, StageOutcome | None], None] | None = None) -> dict[str, StageOutcome]:
     """ingest → map → describe → optimize → cluster → export. ``on_stage(name, 'start'|'done', outcome)``.
@@ -49,7 +55,12 @@ def run_pipeline(src: Path, out: Path, cfg: Any, force: bool = False,
         if on_stage:
             on_stage(name, "start", None)
         run = stage_runner(name)
-        outcome = run(src, out, cfg, force=force) if name == "ingest" else run(out, cfg, force=force)
+        if name == "ingest":
+            outcome = run(src, out, cfg, force=force)
+        elif name == "map":  # once its frames are mapped, a core is free: describe's embedder loads there
+            outcome = run(out, cfg, force=force, on_frames_done=lambda: _start_text_embedder(cfg))
+        else:
+            outcome = run(out, cfg, force=force)
         outcomes[name] = outcome
         if on_stage:
             on_stage(name, "done", outcome)

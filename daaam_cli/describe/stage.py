@@ -60,14 +60,17 @@ def fragment_geometries(frags: Any, up: np.ndarray, floor_h: float | None) -> di
 
 
 def _embed_descriptions(cfg: Any, descriptions: list[Any], reader: Any, get_mask_of: Any,
-                        text_embedder: Any = None) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int]:
-    """(text embedder, features, class-free features, feature record, distinct texts) of the
+                        text_embedder: Any = None) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int, float]:
+    """(text embedder, features, class-free features, feature record, distinct texts, seconds
+    waited for the embedder to be loaded) of the
     descriptions: each distinct text is embedded once, the one search compares (with the class)
     and the one reconciliation compares (without), with the image embedder's part when there is one."""
     from daaam_cli.core.classes import embedding_text
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
 
+    t = time.perf_counter()
     text_emb = make_text_embedder(cfg.describe.embedder) if text_embedder is None else text_embedder()
+    waited_s = time.perf_counter() - t  # for the model to be loaded (elsewhere, while the windows were described)
     image_emb = make_image_embedder(cfg.describe.embedder)
     seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
     match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
@@ -83,7 +86,7 @@ def _embed_descriptions(cfg: Any, descriptions: list[Any], reader: Any, get_mask
     else:
         feats = fragment_feature(text_vecs) if descriptions else text_vecs
         match_feats = fragment_feature(match_vecs) if descriptions else match_vecs
-    return text_emb, feats, match_feats, feature_record(text_emb, image_emb).to_dict(), len(unique)
+    return text_emb, feats, match_feats, feature_record(text_emb, image_emb).to_dict(), len(unique), waited_s
 
 
 def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, descriptions: list[Any],
@@ -132,8 +135,8 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-places") as pool:
         placing = pool.submit(places)
         t_emb0 = time.perf_counter()
-        text_emb, feats, match_feats, record, n_unique = _embed_descriptions(cfg, descriptions, reader, get_mask_of,
-                                                                             text_embedder)
+        text_emb, feats, match_feats, record, n_unique, waited_s = _embed_descriptions(
+            cfg, descriptions, reader, get_mask_of, text_embedder)
         t_emb1 = time.perf_counter()
         place_desc = placing.result()
     texts = [d.text for d in descriptions]
@@ -142,10 +145,11 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     place_texts = [p.text for p in place_desc]
     t_place_emb = time.perf_counter()
     place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
-    embed_s = (t_emb1 - t_emb0) + (time.perf_counter() - t_place_emb)
+    embed_s = (t_emb1 - t_emb0 - waited_s) + (time.perf_counter() - t_place_emb)
     n_embedded = n_unique + len(place_texts)
     embedding = {"texts": len(seen) + len(match) + len(place_texts), "distinct_texts": n_embedded,
-                 "ms_per_text": round(1e3 * embed_s / n_embedded, 3) if n_embedded else 0.0}
+                 "ms_per_text": round(1e3 * embed_s / n_embedded, 3) if n_embedded else 0.0,
+                 "waited_for_model_s": round(waited_s, 3)}
     if callable(getattr(text_emb, "peak_rss_mb", None)):  # it runs in a child process: its memory
         embedding["process_peak_rss_mb"] = text_emb.peak_rss_mb()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -165,7 +166,11 @@ def map_fingerprint(cfg: Any, ingest_fingerprint: str | None, debug_images: int)
     return fingerprint_of("map", config_hash(cfg.map), ingest_fingerprint, debug_images)
 
 
-def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None) -> StageOutcome:
+def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None,
+            on_frames_done: Callable[[], Any] | None = None) -> StageOutcome:
+    """The map stage. ``on_frames_done`` is called once every frame is mapped, before the
+    fragments and places are made (on one core: ``daaam run`` starts loading describe's text
+    embedder on the other then)."""
     from daaam_cli.mapping.pipeline import MapStep
     from daaam_cli.mapping.prepare import FrameFile, map_workers, prepared_frames
 
@@ -202,6 +207,8 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         if step.frames_without_depth == len(step.poses):
             raise InputError(f"'{frames_path}': none of the {len(step.poses)} frames has valid depth; "
                              "check the depth topic / depth scale of the recording")
+        if on_frames_done is not None:
+            on_frames_done()
         result = step.finish()
         return write_map_artifacts(run, result, section_hash, info.up_world,
                                    run_facts={"debug_images": written, "workers": workers})

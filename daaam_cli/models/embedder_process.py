@@ -121,11 +121,13 @@ class TextEmbedderProcess:
         return None
 
     def close(self) -> None:
+        """Stop the child: at once when it was never used (it may still be importing), else once
+        it has read the stop."""
         try:
             self._conn.send(None)
         except (OSError, ValueError):
             pass
-        self.proc.join(5.0)
+        self.proc.join(5.0 if self._remote is not None else 0.0)
         if self.proc.is_alive():
             self.proc.terminate()
             self.proc.join(1.0)

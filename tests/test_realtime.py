@@ -41,6 +41,19 @@ def test_realtime_replay_builds_the_scene_graph(tmp_path, daaam):
     assert "realtime" in out
     rc, out, _ = daaam("describe", run)  # the ledger lets batch stages pick up from here
     assert rc == 0 and "up to date" in out
+    # the batch map of the same frames is the realtime one: tracks, revisit joins and fragments
+    batch = tmp_path / "batch"
+    batch.mkdir()
+    (batch / "ingest").symlink_to(run / "ingest")
+    (batch / "run.json").write_text(json.dumps({**json.loads((run / "run.json").read_text()),
+                                                "stages": {"ingest": ledger.stage_record("ingest")}}))
+    rc, _, err = daaam("map", batch, "--set", "map.detector.every_n_frames=0")
+    assert rc == 0, err
+    import pyarrow.parquet as pq
+
+    live = json.loads((run / layout.MAP_SUMMARY).read_text())
+    assert json.loads((batch / layout.MAP_SUMMARY).read_text())["revisit_joins"] == live["revisit_joins"]
+    assert pq.read_table(batch / layout.MAP_FRAGMENTS).equals(pq.read_table(run / layout.MAP_FRAGMENTS))
 
 
 def test_realtime_rejects_bad_options(tmp_path, daaam):

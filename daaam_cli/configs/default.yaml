@@ -278,6 +278,29 @@ map:
     # Percentiles of the fragment points that bound its robust bounding box (the box is then widened
     # by the share the percentiles cut from a uniformly sampled side, 2 % + 2 %).
     bbox_percentiles: [2.0, 98.0]
+  # Revisits: a retired track on a surface the map holds joins that surface's track.
+  revisit:
+    # Join a retired track to the finished track on the same surface (a revisit) instead of leaving a
+    # second fragment of it.
+    enabled: true
+    # A retired track with fewer observations is left as it is (a track needs
+    # tracker.min_obs_per_track observations, 8, to become a fragment of its own; a shorter glimpse
+    # that joins still counts on the object's timeline).
+    min_obs: 3
+    # Points closer than this to the other track's points coincide, metres.
+    distance_m: 0.04
+    # At least this share of the smaller track's points coincide with the larger's ...
+    min_overlap: 0.6
+    # ... and at least this share of the larger's with the smaller's.
+    min_overlap_larger: 0.25
+    # The tracks' largest sides differ by at most this factor.
+    max_size_ratio: 2.5
+    # Their mean chromaticities, (r, g, b) / (r + g + b), differ by at most this in each channel.
+    max_chroma_diff: 0.04
+    # The box of both together stays within this times the smaller one's largest side.
+    max_growth: 1.5
+    # Points kept per finished track for the test (evenly subsampled).
+    sample_points: 3000
   # Background TSDF.
   background:
     # TSDF voxel size, metres.

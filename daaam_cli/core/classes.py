@@ -134,6 +134,25 @@ def resolve_class(weights: Mapping[Any, float], params: ClassVoteParams) -> tupl
     return cid, best / total
 
 
+def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: ClassVoteParams | None) -> bool:
+    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)."""
+    if cp is None:
+        return False
+    ca, cb = resolve_class(wa, cp), resolve_class(wb, cp)
+    if ca is None or cb is None or ca[0] == cb[0]:
+        return False
+    return min(wa[ca[0]], wb[cb[0]]) >= cp.conflict_min_support
+
+
+def mean_chromaticity(rgb: np.ndarray) -> np.ndarray | None:
+    """(r, g, b) / (r + g + b) averaged over the points (3,), or None without points: colour
+    without brightness, which lighting and viewpoint change less."""
+    if len(rgb) == 0:
+        return None
+    c = np.asarray(rgb, dtype=np.float64)
+    return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
+
+
 class ClassTally:
     """Votes of many fragments: the summed weight and the frames of the votes, per fragment and class
     (classes are ids or names, as the caller keeps them)."""

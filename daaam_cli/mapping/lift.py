@@ -367,6 +367,34 @@ class FragmentAccumulator:
             return np.zeros((0, 3))
         return state.store.sums_xyz / state.store.counts.astype(np.float64)[:, None]
 
+    def cloud(self, track_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) voxel-averaged world points and (N, 3) mean colours (0-255, float) of a track
+        so far, live or retired (a spilled store is read back and stays in memory until
+        :meth:`close` spills it again); empty arrays when it has none."""
+        state = self._tracks.get(track_id)
+        if state is not None:
+            self._compact(state)
+        if state is None or state.store is None or state.store.keys.size == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        counts = state.store.counts.astype(np.float64)[:, None]
+        return state.store.sums_xyz / counts, state.store.sums_rgb / counts
+
+    def displacement_m(self, track_id: int) -> float:
+        """How far the track's smoothed centre moved beyond its size (the dynamic test's measure,
+        see ``dynamic_threshold_m``); 0 for an unknown track."""
+        state = self._tracks.get(track_id)
+        return 0.0 if state is None else self._motion(state)[4]
+
+    def _motion(self, state: _TrackState) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+        """(smoothed valid centroids, their observation indices, spread, size, displacement)."""
+        cent = np.vstack(state.centroid) if state.centroid else np.zeros((0, 3))
+        valid_idx = np.flatnonzero(np.all(np.isfinite(cent), axis=1))
+        smooth = _running_median(cent[valid_idx], self.config.smoothing_window)
+        spread = _max_pairwise_distance(smooth)
+        extents = np.asarray(state.extent, dtype=np.float64)
+        size = float(np.median(extents[valid_idx])) if valid_idx.size else 0.0
+        return smooth, valid_idx, spread, size, max(0.0, spread - size)
+
     def merge_tracks(self, src_track: int, dst_track: int) -> None:
         """Fold ``src_track``'s observations into ``dst_track`` (the tracker found one object
         under two ids); observation order stays by frame."""
@@ -481,13 +509,8 @@ class FragmentAccumulator:
             return None
         store = state.store
         cent = np.vstack(state.centroid)
-        valid = np.all(np.isfinite(cent), axis=1)
-        valid_idx = np.flatnonzero(valid)
-        smooth = _running_median(cent[valid_idx], cfg.smoothing_window)
-        spread = _max_pairwise_distance(smooth)
         extents = np.asarray(state.extent, dtype=np.float64)
-        size = float(np.median(extents[valid_idx])) if valid_idx.size else 0.0
-        displacement = max(0.0, spread - size)
+        smooth, valid_idx, spread, size, displacement = self._motion(state)
         is_dynamic = displacement > thr
         votes = None
         if is_dynamic and cfg.motion_check and self.seen_through is not None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import mask_votes
+from daaam_cli.core.classes import ClassTally, ClassVoteParams, classes_conflict, mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
 from daaam_cli.mapping.detections import box_members, group_votes, guide_segments, sure_detections
@@ -23,9 +23,12 @@ from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
 from daaam_cli.mapping.prepare import FramePreparer, PreparedFrame
+from daaam_cli.mapping.revisit import RevisitIndex
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
 from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, seen_through_votes
+
+_CLASS_PARAMS = ClassVoteParams()  # when the detector's votes of two tracks name different classes
 
 SUBSTAGES = ("segment", "detect", "track", "lift", "integrate", "freespace", "finalize", "places")
 
@@ -71,6 +74,7 @@ class MapResult:
     detector_classes: tuple[str, ...] = ()
     guide_counts: dict[str, int] = field(default_factory=dict)
     absent_since_ns: dict[int, int] = field(default_factory=dict)  # fragment id → its place first seen empty
+    revisit_joins: int = 0  # retired tracks folded into the finished track of their surface
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
@@ -137,6 +141,10 @@ class MapStep:
         self.class_votes: list[tuple[int, int, int, float, float, float]] = []  # by track id
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0, "seeded": 0}
+        self.revisits = RevisitIndex(self.cfg.revisit)  # finished tracks a retiring one may be a revisit of
+        self.revisit_joins = 0
+        self._tally = ClassTally()  # the detector's votes by track id, for the revisit test
+        self._members: dict[int, list[int]] = {}  # track id → the tracks folded into it (and itself)
         self._last_dets: Any = None
         self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
         self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
@@ -222,12 +230,14 @@ class MapStep:
         for tid, mask in masks.items():
             for v in mask_votes(mask, dets.boxes_xyxy, dets.class_ids, dets.scores, dc.vote_min_overlap, valid):
                 self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
+                self._tally.add(tid, v.class_id, v.weight, frame_index)
         sure = self._last_sure  # the boxes that guided this frame's segments (dets are this frame's)
         boxes, class_ids, scores = dets.boxes_xyxy[sure], dets.class_ids[sure], dets.scores[sure]
         groups = box_members(masks, boxes, dc.group_min_inside)
         for tid, v in group_votes(masks, boxes, class_ids, scores, dc.group_min_inside, dc.vote_min_overlap, valid,
                                   members=groups):
             self.class_votes.append((tid, frame_index, v.class_id, v.weight, v.score, v.overlap))
+            self._tally.add(tid, v.class_id, v.weight, frame_index)
         for k, members in groups.items():
             self.box_groups.append((frame_index, int(class_ids[k]), members))
 
@@ -236,13 +246,51 @@ class MapStep:
         for info in getattr(self.tracker, "removed", []):
             into = getattr(info, "merged_into", None)
             if into is None:
-                self.lifter.close(info.track_id)  # retired: its geometry is final
+                self._retire(info.track_id)  # its geometry is final: a revisit joins its surface's track
                 continue
             self.lifter.merge_tracks(info.track_id, into)
-            self.merged[info.track_id] = into
+            self._fold(info.track_id, into)
             for row in self.rows:
                 if row.track_id == info.track_id:
                     row.track_id = into
+
+    def _fold(self, track_id: int, into: int) -> None:
+        self.merged[track_id] = into
+        self._members.setdefault(into, [into]).extend(self._members.pop(track_id, [track_id]))
+
+    def _class_weights(self, track_id: int) -> dict[int, float]:
+        weights: dict[int, float] = {}
+        for t in self._members.get(track_id, [track_id]):
+            for cid, w in self._tally.weights(t, _CLASS_PARAMS.min_frames).items():
+                weights[cid] = weights.get(cid, 0.0) + w
+        return weights
+
+    def _retire(self, track_id: int) -> None:
+        """A track that gets no more observations: fold it into the finished track of its surface
+        when it is a revisit (:mod:`daaam_cli.mapping.revisit`), else index it as finished; spill
+        its geometry either way."""
+        rc, lift = self.cfg.revisit, self.lifter
+        n_obs = lift.num_observations(track_id)
+        if not rc.enabled or n_obs < rc.min_obs or lift.displacement_m(track_id) > self.cfg.lift.dynamic_threshold_m:
+            lift.close(track_id)
+            return
+        pts, rgb = lift.cloud(track_id)
+        mine = self._class_weights(track_id)
+        into = self.revisits.match(pts, rgb, conflicts=lambda other: classes_conflict(
+            mine, self._class_weights(other), _CLASS_PARAMS)) if len(self.revisits) else None
+        if into is None:
+            lift.close(track_id)
+            if n_obs >= self.cfg.tracker.min_obs_per_track:  # only real objects are revisited
+                self.revisits.put(track_id, pts, rgb)
+            return
+        lift.merge_tracks(track_id, into)
+        self._fold(track_id, into)
+        self.revisit_joins += 1
+        if lift.displacement_m(into) > self.cfg.lift.dynamic_threshold_m:  # together they travel: not a revisit
+            self.revisits.remove(into)
+        else:
+            self.revisits.put(into, *lift.cloud(into))
+        lift.close(into)
 
     def resolve_track(self, track_id: int) -> int:
         """The track a (possibly merged) track id ended up in."""
@@ -255,6 +303,10 @@ class MapStep:
     def finish(self) -> MapResult:
         """Fragments from the tracks, places from the background volume."""
         t = time.perf_counter()
+        for info in getattr(self.tracker, "tracks", []):  # still live: they end here, and may be revisits too
+            self._retire(info.track_id)
+        for row in self.rows:  # folded at retirement: the rows follow
+            row.track_id = self.resolve_track(row.track_id)
         try:
             fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
         finally:
@@ -275,6 +327,7 @@ class MapStep:
                            dict(self.timings_ms), dict(vars(self.tracker.counts)),
                            self.frames_without_depth)
         result.floor_fragments_dropped = dropped
+        result.revisit_joins = self.revisit_joins
 
         def fragment_of(track_id: int) -> int:
             return track_to_fragment.get(self.resolve_track(track_id), -1)

@@ -134,6 +134,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "observations": len(rows),
         "tracks": len({r.track_id for r in rows}),
         "fragments": len(frags),
+        "revisit_joins": result.revisit_joins,
         "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),
         "dynamic_rejected": sum(f.motion_votes is not None and not f.is_dynamic for f in frags),
         "floor_fragments_dropped": result.floor_fragments_dropped,

@@ -11,6 +11,7 @@ from daaam_cli.mapping.detections import MapDetectorConfig
 from daaam_cli.mapping.freespace import FreeSpaceConfig
 from daaam_cli.mapping.lift import LiftConfig
 from daaam_cli.mapping.places import PlacesConfig
+from daaam_cli.mapping.revisit import RevisitConfig
 
 
 @dataclass
@@ -20,6 +21,8 @@ class MapConfig:
     segmenter: SegmenterConfig = field(default_factory=SegmenterConfig, metadata=doc("Per-frame segmentation."))
     tracker: TrackerConfig = field(default_factory=TrackerConfig, metadata=doc("BoT-SORT-style tracking."))
     lift: LiftConfig = field(default_factory=LiftConfig, metadata=doc("Lifting fragments to 3D."))
+    revisit: RevisitConfig = field(default_factory=RevisitConfig, metadata=doc(
+        "Revisits: a retired track on a surface the map holds joins that surface's track."))
     background: BackgroundConfig = field(default_factory=BackgroundConfig, metadata=doc("Background TSDF."))
     free_space: FreeSpaceConfig = field(default_factory=FreeSpaceConfig, metadata=doc(
         "Coarse free-space voxels seen through by depth rays (used when places.free_space)."))

@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, resolve_class
+from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, classes_conflict, mean_chromaticity, resolve_class
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
 
@@ -297,10 +297,7 @@ def feature_cosine(a: FragmentRecord, b: FragmentRecord) -> float:
 
 
 def _chroma(rgb: np.ndarray | None) -> np.ndarray | None:
-    if rgb is None or len(rgb) == 0:
-        return None
-    c = np.asarray(rgb, dtype=np.float64)
-    return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
+    return None if rgb is None else mean_chromaticity(rgb)
 
 
 class _PointSets:
@@ -462,14 +459,6 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
             small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
             if shares(small, large, p.twin_min_overlap) and shares(large, small, p.twin_min_overlap_larger):
                 yield a, b
-
-
-def classes_conflict(wa: dict[str, float], wb: dict[str, float], cp: ClassVoteParams | None) -> bool:
-    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)."""
-    ca, cb = class_name_of(wa, cp), class_name_of(wb, cp)
-    if ca is None or cb is None or ca[0] == cb[0] or cp is None:
-        return False
-    return min(wa[ca[0]], wb[cb[0]]) >= cp.conflict_min_support
 
 
 def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None) -> bool:

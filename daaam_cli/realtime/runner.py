@@ -105,7 +105,7 @@ def _live_geometry(step: Any, track_ids: np.ndarray, up: np.ndarray,
     from daaam_cli.describe.context import align_to_up, fragment_geometry
 
     R = align_to_up(up)
-    pts = {int(t): step.lifter.current_points(int(t)) for t in track_ids}
+    pts = {int(t): step.lifter.current_points(step.resolve_track(int(t))) for t in track_ids}  # joined: its object's
     floor_h = step.floor_height_m
     if floor_h is None:
         lows = [float((p @ up).min()) for p in pts.values() if len(p)]

@@ -1,0 +1,150 @@
+"""Revisits: a track that retires on a surface the map already holds joins that object's track.
+
+The tracker forgets a track once it has been out of sight for ``track_buffer`` frames, so every
+time the robot comes back to a room its objects start new tracks. Each new track, when the
+tracker retires it, is compared with the finished tracks whose points lie where its points lie
+(:class:`RevisitIndex`, a flat index of their boxes: a few thousand rows at most). It is one
+surface tracked twice when, as for reconciliation's twins (``optimize.reconcile.surface_twins``),
+
+- most of the smaller one's points (``min_overlap``) and a good part of the larger one's
+  (``min_overlap_larger``) lie within ``distance_m`` of the other's points,
+- their sizes agree (``max_size_ratio``), their colours too (``max_chroma_diff``), the box of the
+  two together stays within ``max_growth`` × the smaller one's largest side,
+- neither one moved (the dynamic test's displacement), and the detector's votes do not name
+  different classes.
+
+The retired track is then folded into the finished one: one fragment with the whole timeline,
+its voxels merged (a surface seen on every revisit is stored once, so the map's memory follows
+what is there, not how often it was seen). The batch stage and the realtime runner do this in
+the same map step, on the same frames, so both join revisits alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from daaam_cli.core.classes import mean_chromaticity
+from daaam_cli.core.config_fields import doc
+
+
+@dataclass
+class RevisitConfig:
+    """When a retired track joins a finished one on the same surface (see :mod:`daaam_cli.mapping.revisit`)."""
+
+    enabled: bool = field(default=True, metadata=doc(
+        "Join a retired track to the finished track on the same surface (a revisit) instead of leaving "
+        "a second fragment of it."))
+    min_obs: int = field(default=3, metadata=doc(
+        "A retired track with fewer observations is left as it is (a track needs tracker.min_obs_per_track "
+        "observations, 8, to become a fragment of its own; a shorter glimpse that joins still counts on the "
+        "object's timeline)."))
+    distance_m: float = field(default=0.04, metadata=doc(
+        "Points closer than this to the other track's points coincide, metres."))
+    min_overlap: float = field(default=0.6, metadata=doc(
+        "At least this share of the smaller track's points coincide with the larger's ..."))
+    min_overlap_larger: float = field(default=0.25, metadata=doc(
+        "... and at least this share of the larger's with the smaller's."))
+    max_size_ratio: float = field(default=2.5, metadata=doc(
+        "The tracks' largest sides differ by at most this factor."))
+    max_chroma_diff: float = field(default=0.04, metadata=doc(
+        "Their mean chromaticities, (r, g, b) / (r + g + b), differ by at most this in each channel."))
+    max_growth: float = field(default=1.5, metadata=doc(
+        "The box of both together stays within this times the smaller one's largest side."))
+    sample_points: int = field(default=3000, metadata=doc(
+        "Points kept per finished track for the test (evenly subsampled)."))
+
+
+@dataclass
+class _Entry:
+    points: np.ndarray  # (m, 3) float64, the subsample the test uses
+    lo: np.ndarray
+    hi: np.ndarray
+    chroma: np.ndarray | None
+    size: int  # the track's points (before subsampling)
+
+
+class RevisitIndex:
+    """Finished tracks by id: their points (subsampled), boxes and colours; :meth:`match` finds
+    the one a retiring track is a revisit of."""
+
+    def __init__(self, cfg: RevisitConfig) -> None:
+        self.cfg = cfg
+        self._entries: dict[int, _Entry] = {}
+        self._ids = np.zeros(0, np.int64)
+        self._lo = np.zeros((0, 3))
+        self._hi = np.zeros((0, 3))
+        self._stale = False
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def put(self, track_id: int, points_xyz: np.ndarray, points_rgb: np.ndarray) -> None:
+        """Index (or re-index, after a join) a finished track's points."""
+        pts = np.asarray(points_xyz, dtype=np.float64)
+        if len(pts) == 0:
+            self.remove(track_id)
+            return
+        keep = self._subsample(len(pts))
+        self._entries[int(track_id)] = _Entry(pts[keep], pts.min(axis=0), pts.max(axis=0),
+                                              mean_chromaticity(np.asarray(points_rgb)[keep]), len(pts))
+        self._stale = True
+
+    def remove(self, track_id: int) -> None:
+        if self._entries.pop(int(track_id), None) is not None:
+            self._stale = True
+
+    def _subsample(self, n: int) -> np.ndarray:
+        m = max(1, self.cfg.sample_points)
+        return np.arange(n) if n <= m else np.linspace(0, n - 1, m).astype(np.int64)
+
+    def _arrays(self) -> None:
+        if self._stale:
+            self._ids = np.fromiter(self._entries, np.int64, len(self._entries))
+            self._lo = np.array([e.lo for e in self._entries.values()]).reshape(-1, 3)
+            self._hi = np.array([e.hi for e in self._entries.values()]).reshape(-1, 3)
+            self._stale = False
+
+    def match(self, points_xyz: np.ndarray, points_rgb: np.ndarray,
+              conflicts: Any = None) -> int | None:
+        """The finished track these points (a retiring track's) are a revisit of, or None. Among
+        several, the one whose points coincide most with these. ``conflicts(track_id) -> bool``
+        rules a candidate out (the detector's votes name another class)."""
+        from scipy.spatial import cKDTree
+
+        c = self.cfg
+        pts = np.asarray(points_xyz, dtype=np.float64)
+        if len(pts) < 10 or not self._entries:
+            return None
+        self._arrays()
+        size = len(pts)
+        pts = pts[self._subsample(size)]
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        side = max(float((hi - lo).max()), 1e-3)
+        sides = np.clip(self._hi - self._lo, 1e-3, None).max(axis=1)
+        near = ((self._lo - c.distance_m < hi) & (self._hi + c.distance_m > lo)).all(axis=1)
+        near &= np.maximum(sides / side, side / sides) <= c.max_size_ratio
+        union = (np.maximum(self._hi, hi) - np.minimum(self._lo, lo)).max(axis=1)
+        near &= union <= c.max_growth * np.minimum(sides, side)
+        if not near.any():
+            return None
+        chroma = mean_chromaticity(np.asarray(points_rgb)[self._subsample(len(points_rgb))])
+        tree = None
+        best: tuple[float, int] | None = None
+        for k in np.flatnonzero(near):
+            tid = int(self._ids[k])
+            e = self._entries[tid]
+            if chroma is not None and e.chroma is not None and float(np.abs(chroma - e.chroma).max()) > c.max_chroma_diff:
+                continue
+            if conflicts is not None and conflicts(tid):
+                continue
+            if tree is None:
+                tree = cKDTree(pts)
+            here = float(np.isfinite(cKDTree(e.points).query(pts, distance_upper_bound=c.distance_m)[0]).mean())
+            there = float(np.isfinite(tree.query(e.points, distance_upper_bound=c.distance_m)[0]).mean())
+            small, large = (here, there) if size <= e.size else (there, here)
+            if small >= c.min_overlap and large >= c.min_overlap_larger and (best is None or small > best[0]):
+                best = (small, tid)
+        return None if best is None else best[1]

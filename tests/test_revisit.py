@@ -1,0 +1,110 @@
+"""Revisits in the map step: a retired track on a surface the map holds joins that surface's
+track (one fragment, the whole timeline); another object, another colour, a mover or another
+class does not. Checked on an exactly rendered room, and on the index alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synth_room import cached_sequence
+
+from daaam_cli.mapping.revisit import RevisitConfig, RevisitIndex
+
+
+@pytest.fixture(scope="module")
+def room():
+    return cached_sequence("z_up", n_frames=48)
+
+
+def _step(tmp_path=None, **revisit):
+    from daaam_cli.mapping.pipeline import MapStep
+    from daaam_cli.mapping.stage_config import MapConfig
+
+    cfg = MapConfig()
+    for k, v in revisit.items():
+        setattr(cfg.revisit, k, v)
+    return MapStep(cfg, spill_dir=tmp_path)
+
+
+def _feed(step, room, track_id, instance_id, frames, recolour=None):
+    for k in frames:
+        f, inst = room.frames[k], room.instance_ids[k]
+        mask = inst == instance_id
+        if mask.sum() < 30:
+            continue
+        if recolour is not None:
+            from dataclasses import replace
+
+            rgb = f.rgb.copy()
+            rgb[mask] = recolour
+            f = replace(f, rgb=rgb)
+        step.lifter.add(f.index, f.stamp_ns, track_id, mask, f)
+
+
+def test_a_revisit_joins_the_finished_track_of_its_surface(room, tmp_path):
+    step = _step(tmp_path)
+    _feed(step, room, 1, 1, range(0, 12))  # the table, first visit
+    step._retire(1)
+    n_first = step.lifter.num_observations(1)
+    _feed(step, room, 7, 1, range(8, 24))  # the table again, from elsewhere, a new track
+    n_second = step.lifter.num_observations(7)
+    step._retire(7)
+    assert step.resolve_track(7) == 1 and step.revisit_joins == 1
+    assert step.lifter.num_observations(1) == n_first + n_second  # one timeline
+    assert 7 not in step.lifter.track_ids
+    frags = {f.track_id: f for f in step.lifter.finalize()}
+    assert set(frags) == {1} and frags[1].first_frame_index == 0 and frags[1].last_frame_index >= 20
+
+
+def test_another_object_or_colour_or_class_stays_apart(room, tmp_path):
+    step = _step(tmp_path)
+    _feed(step, room, 1, 1, range(0, 12))  # the table
+    step._retire(1)
+    _feed(step, room, 2, 3, range(0, 24))  # the box on the table: touching, not the same surface
+    step._retire(2)
+    _feed(step, room, 3, 1, range(8, 24), recolour=(40, 160, 60))  # a green thing where the table was
+    step._retire(3)
+    assert step.revisit_joins == 0 and {step.resolve_track(t) for t in (1, 2, 3)} == {1, 2, 3}
+    # the same surface, but the detector's votes name another class, confidently
+    step = _step(tmp_path / "b")
+    _feed(step, room, 1, 1, range(0, 12))
+    for k in range(3):
+        step._tally.add(1, 60, 0.9, k)  # dining table
+    step._retire(1)
+    _feed(step, room, 4, 1, range(8, 24))
+    for k in range(3):
+        step._tally.add(4, 57, 0.9, 30 + k)  # couch
+    step._retire(4)
+    assert step.revisit_joins == 0
+
+
+def test_a_mover_is_never_joined_and_the_join_can_be_switched_off(room, tmp_path):
+    step = _step(tmp_path)
+    _feed(step, room, 1, 5, range(0, 24))  # the mover travels across the room
+    assert step.lifter.displacement_m(1) > step.cfg.lift.dynamic_threshold_m
+    step._retire(1)
+    assert len(step.revisits) == 0
+    off = _step(tmp_path / "off", enabled=False)
+    _feed(off, room, 1, 1, range(0, 12))
+    off._retire(1)
+    _feed(off, room, 7, 1, range(8, 24))
+    off._retire(7)
+    assert off.revisit_joins == 0 and set(off.lifter.track_ids) == {1, 7}
+
+
+def test_index_matches_a_partial_view_and_not_a_look_alike_beside_it():
+    rng = np.random.default_rng(0)
+    grid = np.stack(np.meshgrid(np.arange(0, 1.2, 0.02), np.arange(0, 0.8, 0.02)), -1).reshape(-1, 2)
+    top = np.c_[grid, np.full(len(grid), 0.75)] + rng.normal(0, 0.003, (len(grid), 3))
+    red = np.tile([200.0, 40, 40], (len(top), 1))
+    index = RevisitIndex(RevisitConfig())
+    index.put(1, top, red)
+    half = top[top[:, 0] < 0.9]  # the part seen from one end
+    assert index.match(half, red[: len(half)]) == 1
+    assert index.match(half + [0.0, 0.5, 0.0], red[: len(half)]) is None  # a look-alike table half a metre on
+    assert index.match(half, np.tile([40.0, 40, 200], (len(half), 1))) is None  # another colour
+    assert index.match(half, red[: len(half)], conflicts=lambda tid: True) is None
+    mug = np.c_[rng.uniform(0.5, 0.58, (300, 2)), rng.uniform(0.76, 0.85, 300)]
+    assert index.match(mug, red[:300]) is None  # on the table top, not the table top
+    index.remove(1)
+    assert index.match(half, red[: len(half)]) is None and len(index) == 0

@@ -6,8 +6,9 @@ stage), and the long / short ratios against the frame ratio.
 
 Targets (issue "Half-hour recordings in bounded memory"): peak RSS below 2 GB for the 30-minute
 run, growth per frame ≤ 25 kB, stage times linear in the frames (ratio within 1.2× of the frame
-ratio). The peak is the ``daaam`` process's; with ``map.workers`` 2 the map's prepare process
-(segmenter and a few frames in flight) comes on top and is printed apart.
+ratio). The peak is the ``daaam`` process's; its child processes (with ``map.workers`` 2 the
+map's prepare process, the segmenter and a few frames in flight; describe's text embedder) come on
+top and are printed apart.
 """
 
 from __future__ import annotations
@@ -31,9 +32,9 @@ def daaam(*args: object) -> None:
                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def child_peak_mb(stop: threading.Event, out: list[float]) -> None:
-    """Largest RSS of any map prepare process seen while ``stop`` is unset (sampled)."""
-    peak = 0.0
+def child_peaks_mb(stop: threading.Event, out: dict[int, float]) -> None:
+    """Largest RSS of each child process (multiprocessing spawn: the map's prepare process, then
+    describe's text embedder) seen while ``stop`` is unset (sampled), by pid in start order."""
     while not stop.wait(0.5):
         for pid in os.listdir("/proc"):
             if not pid.isdigit():
@@ -44,10 +45,9 @@ def child_peak_mb(stop: threading.Event, out: list[float]) -> None:
                     continue
                 for line in Path(f"/proc/{pid}/status").read_text().splitlines():
                     if line.startswith("VmRSS:"):
-                        peak = max(peak, int(line.split()[1]) / 1024)
+                        out[int(pid)] = max(out.get(int(pid), 0.0), int(line.split()[1]) / 1024)
             except OSError:
                 continue
-    out.append(peak)
 
 
 def one(seed: int, minutes: float, work: Path) -> dict:
@@ -57,8 +57,8 @@ def one(seed: int, minutes: float, work: Path) -> dict:
         daaam("sim", "--out", sim, "--preset", "long", "--seed", seed, "--duration", minutes * 60)
         print(f"  sim {minutes:g} min: {time.perf_counter() - t0:.0f} s", flush=True)
     run = work / f"run_{minutes:g}min"
-    stop, child = threading.Event(), []
-    sampler = threading.Thread(target=child_peak_mb, args=(stop, child), daemon=True)
+    stop, child = threading.Event(), {}
+    sampler = threading.Thread(target=child_peaks_mb, args=(stop, child), daemon=True)
     sampler.start()
     t0 = time.perf_counter()
     daaam("run", sim / "recording.mcap", "--out", run, "--force")
@@ -68,7 +68,7 @@ def one(seed: int, minutes: float, work: Path) -> dict:
     stages = json.loads((run / "run.json").read_text())["stages"]
     frames = stages["ingest"]["result"]["frames"]
     print(f"  run {minutes:g} min: {wall:.0f} s, {frames} frames", flush=True)
-    return {"frames": frames, "wall_s": wall, "child_peak_mb": child[0] if child else 0.0,
+    return {"frames": frames, "wall_s": wall, "child_peaks_mb": list(child.values()),
             "seconds": {s: stages[s]["seconds"] for s in STAGES},
             "peak_mb": {s: stages[s].get("peak_rss_mb") or 0.0 for s in STAGES}}
 
@@ -94,8 +94,12 @@ def main() -> None:
         print(f"{s:>9} | {ts:9.1f}s {tl:7.1f}s {tl / max(ts, 1e-9):6.2f} {tl / max(ts, 1e-9) / frame_ratio:7.2f} | "
               f"{ms:13.0f} {ml:7.0f} {growth:8.1f}")
     peak = max(long_["peak_mb"].values())
-    print(f"largest stage peak of the long run: {peak:.0f} MB (target < 2048); "
-          f"map prepare process peak: {short['child_peak_mb']:.0f} / {long_['child_peak_mb']:.0f} MB")
+    def children(r: dict) -> str:
+        return " + ".join(f"{mb:.0f}" for mb in r["child_peaks_mb"]) or "none"
+
+    print(f"largest stage peak of the long run: {peak:.0f} MB (target < 2048); child processes' peaks "
+          f"(map's prepare process, describe's text embedder), short run: {children(short)} MB, "
+          f"long run: {children(long_)} MB")
 
 
 if __name__ == "__main__":

@@ -667,8 +667,10 @@ optimize:
     # Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-
     # of).
     part_min_attached_fraction: 0.8
-    # Part-of merge: at least this share of the smaller box's volume inside the larger box.
-    part_min_box_inside: 0.8
+    # Part-of merge: at least this share of the smaller box's volume inside the larger box (a
+    # prefilter: the points decide; a chair leg whose points all touch the chair sticks out of its box
+    # by a few cm, which is a quarter of a 7 cm leg's box).
+    part_min_box_inside: 0.5
     # Part-of merge: the larger box is widened by this on every side for that test, metres.
     part_box_margin_m: 0.03
     # Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b)).

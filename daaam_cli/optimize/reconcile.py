@@ -109,8 +109,10 @@ class ReconcileParams:
         "Part-of merge: a point is attached when a point of the larger fragment is this close, metres."))
     part_min_attached_fraction: float = field(default=0.8, metadata=doc(
         "Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-of)."))
-    part_min_box_inside: float = field(default=0.8, metadata=doc(
-        "Part-of merge: at least this share of the smaller box's volume inside the larger box."))
+    part_min_box_inside: float = field(default=0.5, metadata=doc(
+        "Part-of merge: at least this share of the smaller box's volume inside the larger box (a prefilter: the "
+        "points decide; a chair leg whose points all touch the chair sticks out of its box by a few cm, which "
+        "is a quarter of a 7 cm leg's box)."))
     part_box_margin_m: float = field(default=0.03, metadata=doc(
         "Part-of merge: the larger box is widened by this on every side for that test, metres."))
     part_max_chroma_diff: float = field(default=0.03, metadata=doc(

@@ -17,6 +17,12 @@ from daaam_cli.mapping.prepare import FramePreparer, map_workers, prepared_frame
 from daaam_cli.mapping.stage_config import MapConfig
 
 
+def _prepare_children() -> list:
+    """The map's prepare processes still alive (describe's text embedder child, shared by the
+    process once a test started it, is not one)."""
+    return [p for p in mp.active_children() if p.name == "daaam-map-prepare"]
+
+
 @pytest.fixture(scope="module")
 def frames():
     scene = three_box_scene()
@@ -42,7 +48,7 @@ def test_a_child_process_prepares_exactly_what_this_process_does(frames):
         assert (a.dets is None) == (b.dets is None)
         if a.dets is not None:
             assert np.array_equal(a.dets.boxes_xyxy, b.dets.boxes_xyxy)
-    assert not mp.active_children()
+    assert not _prepare_children()
 
 
 def test_masks_survive_the_trip_whatever_their_boxes_say():
@@ -69,7 +75,7 @@ def test_an_error_in_the_child_is_raised_in_the_caller(frames):
     without_ids = [dataclasses.replace(f, extras={}) for f in frames]
     with pytest.raises(InputError, match="no ground-truth instance ids"):
         list(prepared_frames(FramePreparer(cfg), without_ids, workers=2))
-    assert not mp.active_children()
+    assert not _prepare_children()
 
 
 def test_leaving_the_loop_early_stops_the_child(frames):
@@ -77,7 +83,7 @@ def test_leaving_the_loop_early_stops_the_child(frames):
     first = next(gen)
     assert first.frame is frames[0]
     gen.close()
-    assert not mp.active_children()
+    assert not _prepare_children()
 
 
 def test_the_number_of_workers_is_not_part_of_the_map_fingerprint():

@@ -30,24 +30,23 @@ from daaam_cli.models.embedder import TextEmbedder, make_text_embedder, prefetch
 
 def _child_main(cfg: EmbedderConfig, conn: Any) -> None:
     """The child: load the embedder, report (name, model, dim), then embed each list of texts
-    it is sent until it is sent None."""
+    it is sent until it is sent None, or until the parent is gone (killed: the pipe closes)."""
     try:
-        embedder = make_text_embedder(cfg)
-        conn.send(("ok", (embedder.name, embedder.model, int(embedder.dim))))
-    except BaseException as exc:  # noqa: BLE001 - sent to the parent, which raises it
-        conn.send(("error", _portable(exc)))
-        return
-    while True:
         try:
-            texts = conn.recv()
-        except EOFError:  # the parent is gone
-            return
-        if texts is None:
-            return
-        try:
-            conn.send(("ok", embedder.embed(texts)))
-        except Exception as exc:  # noqa: BLE001 - sent to the parent, which raises it
+            embedder = make_text_embedder(cfg)
+            reply: tuple[str, Any] = ("ok", (embedder.name, embedder.model, int(embedder.dim)))
+        except BaseException as exc:  # noqa: BLE001 - sent to the parent, which raises it
             conn.send(("error", _portable(exc)))
+            return
+        conn.send(reply)
+        while (texts := conn.recv()) is not None:
+            try:
+                reply = ("ok", embedder.embed(texts))
+            except Exception as exc:  # noqa: BLE001 - sent to the parent, which raises it
+                reply = ("error", _portable(exc))
+            conn.send(reply)
+    except (EOFError, OSError):  # the parent is gone
+        return
 
 
 def _portable(exc: BaseException) -> BaseException:

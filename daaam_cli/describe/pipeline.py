@@ -5,7 +5,10 @@ the detector on every selected frame, each fragment visible there voting for the
 the boxes its mask overlaps (:mod:`daaam_cli.core.classes`) → each fragment's mask in its
 selected frame goes to the batching describer queue, with the class its votes name so far. Results
 come back in submission order with their (window, fragment, frame) keys; descriptions are
-embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as windows close.
+embedded in batches. The realtime runner calls :meth:`DescribeStep.window` as windows close; the
+batch stage calls :meth:`DescribeStep.windows_overlapped`, the same steps with the next windows'
+frames read and detected in two more threads (:meth:`~DescribeStep.select` →
+:meth:`~DescribeStep.read` → :meth:`~DescribeStep.detect` → :meth:`~DescribeStep.describe_window`).
 """
 
 from __future__ import annotations

@@ -1,6 +1,9 @@
 """``daaam run`` with one map worker against the default (two on a two-core machine), in the same
 run, on the demo apartment and the 7-Scenes kitchen: wall time per stage, frames per second over
-all stages, the speed-up, and whether the artifacts are byte-identical.
+all stages, the speed-up, and whether the artifacts are byte-identical. A third row, "one core",
+runs the default configuration pinned to one CPU (the process and its children: the map's
+workers come out as 1, and describe's threads and text-embedder child share that core), which
+is what the whole pipeline gets from the second core.
 
     .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR]
 
@@ -29,9 +32,10 @@ VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/su
             "optimize/summary.json", "cluster/summary.json", "export/summary.json"}
 
 
-def daaam(*args: object) -> None:
+def daaam(*args: object, one_core: bool = False) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
-    subprocess.run([sys.executable, "-m", "daaam_cli", *map(str, args)], check=True, env=env,
+    pin = (lambda: os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})) if one_core else None
+    subprocess.run([sys.executable, "-m", "daaam_cli", *map(str, args)], check=True, env=env, preexec_fn=pin,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -58,12 +62,12 @@ def bench(recording: Path, work: Path) -> None:
     n_frames = json.loads((base / "run.json").read_text())["stages"]["ingest"]["result"]["frames"]
     ingest_s = stage_seconds(base)["ingest"]
     runs = {}
-    for label, workers in (("1 worker", 1), ("default", 0)):
-        run = work / f"workers_{workers}"
+    for label, workers, one_core in (("1 worker", 1, False), ("default", 0, False), ("one core", 0, True)):
+        run = work / f"workers_{workers}{'_one_core' if one_core else ''}"
         shutil.rmtree(run, ignore_errors=True)
         shutil.copytree(base, run)
         t0 = time.perf_counter()
-        daaam("run", recording, "--out", run, "--set", f"map.workers={workers}")
+        daaam("run", recording, "--out", run, "--set", f"map.workers={workers}", one_core=one_core)
         wall = time.perf_counter() - t0
         runs[label] = (run, stage_seconds(run), wall)
     print(f"\n{recording} ({n_frames} frames; ingest {ingest_s:.1f} s, shared)")
@@ -74,11 +78,15 @@ def bench(recording: Path, work: Path) -> None:
         totals[label] = total
         print(f"{label:>10} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
               + f" | {total:9.1f}s {n_frames / total:8.2f}")
-    one, default = runs["1 worker"][1], runs["default"][1]
-    print(f"{'speed-up':>10} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
-          + f" | {totals['1 worker'] / totals['default']:9.2f}x")
-    diff = differing(runs["1 worker"][0], runs["default"][0])
-    print("artifacts: byte-identical (timings and paths aside)" if not diff else f"artifacts DIFFER: {diff}")
+    default = runs["default"][1]
+    for label in ("1 worker", "one core"):
+        one = runs[label][1]
+        print(f"{'speed-up':>10} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
+              + f" | {totals[label] / totals['default']:9.2f}x  (default against {label})")
+    for label in ("1 worker", "one core"):
+        diff = differing(runs[label][0], runs["default"][0])
+        print(f"artifacts of {label} and default: "
+              + ("byte-identical (timings and paths aside)" if not diff else f"DIFFER: {diff}"))
 
 
 def main() -> None:

@@ -59,21 +59,19 @@ def fragment_geometries(frags: Any, up: np.ndarray, floor_h: float | None) -> di
             for k, fid in enumerate(frag_ids)}
 
 
-def _embed_descriptions(cfg: Any, descriptions: list[Any], reader: Any, get_mask_of: Any,
-                        text_embedder: Any = None) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int, float]:
+def _embed_descriptions(cfg: Any, descriptions: list[Any], seen: list[str], match: list[str], reader: Any,
+                        get_mask_of: Any, text_embedder: Any = None
+                        ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int, float]:
     """(text embedder, features, class-free features, feature record, distinct texts, seconds
-    waited for the embedder to be loaded) of the
-    descriptions: each distinct text is embedded once, the one search compares (with the class)
-    and the one reconciliation compares (without), with the image embedder's part when there is one."""
-    from daaam_cli.core.classes import embedding_text
+    waited for the embedder to be loaded) of the descriptions: each distinct text is embedded
+    once, the one search compares (``seen``, with the class) and the one reconciliation compares
+    (``match``, without), with the image embedder's part when there is one."""
     from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
 
     t = time.perf_counter()
     text_emb = make_text_embedder(cfg.describe.embedder) if text_embedder is None else text_embedder()
     waited_s = time.perf_counter() - t  # for the model to be loaded (elsewhere, while the windows were described)
     image_emb = make_image_embedder(cfg.describe.embedder)
-    seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
-    match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
     unique = sorted(set(seen) | set(match))  # many descriptions read alike: embed each text once
     unique_vecs = text_emb.embed(unique) if unique else np.zeros((0, int(text_emb.dim)), np.float32)
     row_of = {t: k for k, t in enumerate(unique)}
@@ -132,16 +130,16 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
         place_s[0] = time.perf_counter() - t
         return found
 
+    texts = [d.text for d in descriptions]
+    seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
+    match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
     with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-places") as pool:
         placing = pool.submit(places)
         t_emb0 = time.perf_counter()
         text_emb, feats, match_feats, record, n_unique, waited_s = _embed_descriptions(
-            cfg, descriptions, reader, get_mask_of, text_embedder)
+            cfg, descriptions, seen, match, reader, get_mask_of, text_embedder)
         t_emb1 = time.perf_counter()
         place_desc = placing.result()
-    texts = [d.text for d in descriptions]
-    seen = [embedding_text(d.text, d.class_name) for d in descriptions]
-    match = [d.match_text or d.text for d in descriptions]
     place_texts = [p.text for p in place_desc]
     t_place_emb = time.perf_counter()
     place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)

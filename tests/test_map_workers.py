@@ -90,3 +90,53 @@ def test_the_number_of_workers_is_not_part_of_the_map_fingerprint():
     assert 1 <= map_workers(0) <= 2 and map_workers(3) == 3
     assert config_hash(MapConfig(workers=1)) == config_hash(MapConfig(workers=2)) == config_hash(MapConfig())
     assert config_hash(MapConfig(frame_stride=2)) != config_hash(MapConfig())
+
+
+class _RecordingDetector:
+    """A deterministic stand-in for the detector: boxes from the image's content, and a log of
+    which frame (by its mean) each call saw and in which thread."""
+
+    classes = ("thing",)
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[float, str]] = []
+
+    def detect(self, rgb):
+        import threading
+
+        from daaam_cli.models.detector import Detections
+
+        self.calls.append((float(rgb.mean()), threading.current_thread().name))
+        v = float(rgb.mean())
+        return Detections(np.array([[v, v, v + 10.0, v + 10.0]]), np.array([0]), np.array([0.9]), self.classes)
+
+
+def test_stream_detects_ahead_in_a_thread_and_gives_what_prepare_gives(frames, monkeypatch):
+    import daaam_cli.models.registry as registry
+
+    made: list[_RecordingDetector] = []
+
+    def load(_cfg):
+        made.append(_RecordingDetector())
+        return made[-1], {"ran": True, "backend": "test"}
+
+    monkeypatch.setattr(registry, "load_detector", load)
+    cfg = MapConfig()
+    cfg.detector.every_n_frames = 2
+    blank = dataclasses.replace(frames[0], depth_m=np.zeros_like(frames[0].depth_m))  # no segments: no detector yet
+    sequence = [blank, blank, *frames]
+    one = FramePreparer(cfg, (0.0, 0.0, 1.0))
+    plain = [one.prepare(f) for f in sequence]
+    streamed = list(FramePreparer(cfg, (0.0, 0.0, 1.0)).stream(iter(sequence), ahead=2))
+    assert len(made) == 2 and len(streamed) == len(sequence)
+    for a, b in zip(plain, streamed, strict=True):
+        assert b.frame is a.frame and a.guided == b.guided and a.detector_status == b.detector_status
+        assert (a.dets is None) == (b.dets is None)
+        if a.dets is not None:
+            assert np.array_equal(a.dets.boxes_xyxy, b.dets.boxes_xyxy)
+        assert set(a.ticks_s) == set(b.ticks_s)
+        assert len(a.segments) == len(b.segments)
+        assert all(np.array_equal(s.mask, t.mask) for s, t in zip(a.segments, b.segments, strict=True))
+    assert [p.dets is not None for p in streamed] == [False, False] + [i % 2 == 0 for i in range(len(frames))]
+    assert made[0].calls and [m for m, _ in made[0].calls] == [m for m, _ in made[1].calls]  # same frames, same order
+    assert {name for _, name in made[1].calls} == {"daaam-map-detect_0"}  # one thread of its own

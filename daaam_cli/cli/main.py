@@ -133,4 +133,7 @@ def entry() -> None:
     # before those libraries are first imported.
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    from daaam_cli.core import allocator
+
+    allocator.tune()  # big frame buffers stay in the heap: see the module
     sys.exit(main())

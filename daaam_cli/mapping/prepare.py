@@ -19,7 +19,7 @@ import threading
 import time
 import traceback
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -65,7 +65,9 @@ class FramePreparer:
             self.detector_status = {"ran": False, "reason": "no frame had segments"}
         self._count = 0
 
-    def prepare(self, frame: RGBDFrame) -> PreparedFrame:
+    def prepare(self, frame: RGBDFrame, detect: Callable[[np.ndarray], Any] | None = None) -> PreparedFrame:
+        """``frame`` prepared. ``detect`` (rgb → (detections, seconds)), when given, runs this
+        frame's detection instead of the detector in this thread (see :meth:`stream`)."""
         t = time.perf_counter()
         ticks: dict[str, float] = {}
         valid = int(np.count_nonzero(frame.depth_m > 0))
@@ -79,15 +81,54 @@ class FramePreparer:
             self.detector, self.detector_status = load_detector(self.cfg.detector)
         guided = self.detector is not None
         if guided:
-            if self._count % self.cfg.detector.every_n_frames == 0:
-                dets = self.detector.detect(frame.rgb)
-            ticks["detect"] = time.perf_counter() - t
+            if self._detects(self._count) and detect is not None:
+                loading_s = time.perf_counter() - t
+                dets, detect_s = detect(frame.rgb)  # its own time, not the wait for it
+                ticks["detect"] = loading_s + detect_s
+            else:
+                if self._detects(self._count):
+                    dets = self.detector.detect(frame.rgb)
+                ticks["detect"] = time.perf_counter() - t
         self._count += 1
         up = getattr(self.segmenter, "up_world", None)
         return PreparedFrame(frame, valid, segments, guided, dets, make_view(frame), ticks, dict(self.detector_status),
                              tuple(self.detector.classes) if self.detector is not None else (),
                              getattr(self.segmenter, "floor_height_m", None),
                              None if up is None else tuple(float(v) for v in up))
+
+    def _detects(self, count: int) -> bool:
+        return count % self.cfg.detector.every_n_frames == 0
+
+    def stream(self, frames: Iterable[RGBDFrame], ahead: int = 2) -> Iterator[PreparedFrame]:
+        """:meth:`prepare` of every frame, in order, with each detection run in a thread of its
+        own up to ``ahead`` frames before its frame is segmented: cv2's forward pass releases
+        the GIL, so in the map's prepare process it overlaps the (mostly Python) segmenter and
+        the process gets what the other one leaves of the second core. The results are
+        :meth:`prepare`'s (one detector, used by that thread alone, in frame order)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        def timed(rgb: np.ndarray) -> tuple[Any, float]:
+            t = time.perf_counter()
+            return self.detector.detect(rgb), time.perf_counter() - t
+
+        pool = ThreadPoolExecutor(1, thread_name_prefix="daaam-map-detect")
+        pending: deque[list[Any]] = deque()  # [frame, its detection's future or None]
+        source = iter(frames)
+        try:
+            while True:
+                while len(pending) <= ahead and (frame := next(source, None)) is not None:
+                    pending.append([frame, None])
+                if not pending:
+                    return
+                if self.detector is not None:  # submitted in frame order, frames queued before it loaded too
+                    for k, item in enumerate(pending):
+                        if item[1] is None and self._detects(self._count + k):
+                            item[1] = pool.submit(timed, item[0].rgb)
+                frame, future = pending.popleft()
+                yield self.prepare(frame, (lambda _rgb, f=future: f.result()) if future is not None
+                                   else (lambda rgb: pool.submit(timed, rgb).result()))
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def map_workers(requested: int) -> int:
@@ -106,8 +147,9 @@ def prepared_frames(preparer: FramePreparer, frames: Iterable[RGBDFrame] | Frame
     """Every frame of ``frames`` prepared, in order. One worker: ``preparer`` in this thread.
     Two or more: a child process with a preparer of the same config (``preparer`` itself stays
     untouched) prepares up to ``ahead`` frames before the caller takes them; given a
-    :class:`FrameFile` it also decodes them (and sends them back), otherwise the frames are sent
-    to it. An error in the child is raised here; leaving the loop early stops it."""
+    :class:`FrameFile` both processes decode it (1.3 ms a frame on the demo, where sending a
+    640×480 frame back through the pipe cost the caller 4 ms), otherwise the frames are sent to
+    it. An error in the child is raised here; leaving the loop early stops it."""
     if workers <= 1:
         for frame in (frames.frames() if isinstance(frames, FrameFile) else frames):
             yield preparer.prepare(frame)
@@ -171,12 +213,12 @@ def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, 
                 source: FrameFile | None) -> None:
     try:
         preparer = FramePreparer(cfg, up_world)
-        if source is not None:  # decode here, and send each frame back with its segments
-            for frame in source.frames():
-                outbox.put((_pack(preparer.prepare(frame)), _for_transfer(frame, cfg)))
+        if source is not None:  # decode here too: the caller reads its own copy (cheaper than sending it)
+            for prepared in preparer.stream(source.frames()):
+                outbox.put(_pack(prepared))
         else:
-            while (frame := inbox.get()) is not None:
-                outbox.put(_pack(preparer.prepare(frame)))
+            for prepared in preparer.stream(iter(inbox.get, None)):
+                outbox.put(_pack(prepared))
         outbox.put(_END)
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which raises it
         outbox.put(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(), _picklable(exc)))
@@ -240,6 +282,7 @@ class _ChildPreparer:
         feeder = threading.Thread(target=self._feed, args=(() if source else frames,), name="daaam-map-feed",
                                   daemon=True)
         feeder.start()
+        local = source.frames() if source is not None else iter(())
         try:
             while True:
                 item = self._get()
@@ -251,7 +294,7 @@ class _ChildPreparer:
                         raise exc
                     raise RuntimeError(f"in the map's prepare process: {message}\n{trace}")
                 if source is not None:
-                    item, frame = item
+                    frame = next(local)
                 else:
                     with self.lock:
                         frame = self.sent.popleft()

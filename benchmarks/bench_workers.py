@@ -5,12 +5,13 @@ runs the default configuration pinned to one CPU (the process and its children: 
 workers come out as 1, and describe's threads and text-embedder child share that core), which
 is what the whole pipeline gets from the second core.
 
-    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR]
+    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N]
 
 Without ``--recording`` it simulates the demo apartment (``daaam sim --preset apartment --seed
 1``, as ``make demo``) and adds ``../shared/data/7scenes_redkitchen_tsdf`` when that folder
-exists. Each recording is ingested once; the two map configurations then run every later
-stage in their own copy of that run folder, one after the other (never at the same time).
+exists. Each configuration runs the whole ``daaam run`` (ingest included) in a folder of its
+own, one after the other (never at the same time); "wall" is the command's wall time,
+process start and imports included.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
-STAGES = ("map", "describe", "optimize", "cluster", "export")
+STAGES = ("ingest", "map", "describe", "optimize", "cluster", "export")
 VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/summary.json", "describe/summary.json",
             "optimize/summary.json", "cluster/summary.json", "export/summary.json"}
 
@@ -56,28 +57,41 @@ def differing(a: Path, b: Path) -> list[str]:
     return [f for f in out if f not in VOLATILE]
 
 
-def bench(recording: Path, work: Path) -> None:
-    base = work / "ingested"
-    daaam("ingest", recording, "--out", base)  # a no-op when a finished ingest is there
-    n_frames = json.loads((base / "run.json").read_text())["stages"]["ingest"]["result"]["frames"]
-    ingest_s = stage_seconds(base)["ingest"]
-    runs = {}
-    for label, workers, one_core in (("1 worker", 1, False), ("default", 0, False), ("one core", 0, True)):
-        run = work / f"workers_{workers}{'_one_core' if one_core else ''}"
-        shutil.rmtree(run, ignore_errors=True)
-        shutil.copytree(base, run)
-        t0 = time.perf_counter()
-        daaam("run", recording, "--out", run, "--set", f"map.workers={workers}", one_core=one_core)
-        wall = time.perf_counter() - t0
-        runs[label] = (run, stage_seconds(run), wall)
-    print(f"\n{recording} ({n_frames} frames; ingest {ingest_s:.1f} s, shared)")
-    print(f"{'':>10} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8}")
+CONFIGS = (("1 worker", 1, False), ("default", 0, False), ("one core", 0, True))
+
+
+def bench(recording: Path, work: Path, repeat: int = 1) -> None:
+    """Each configuration ``repeat`` times, alternating (this machine's speed drifts by 10-20 %
+    over minutes); the table shows each stage's median."""
+    import statistics
+
+    tries: dict[str, list[tuple[dict[str, float], float]]] = {label: [] for label, _, _ in CONFIGS}
+    folders = {}
+    for k in range(max(1, repeat)):
+        for label, workers, one_core in CONFIGS:
+            run = work / f"workers_{workers}{'_one_core' if one_core else ''}" / f"try{k}"
+            shutil.rmtree(run, ignore_errors=True)
+            t0 = time.perf_counter()
+            daaam("run", recording, "--out", run, "--set", f"map.workers={workers}", one_core=one_core)
+            tries[label].append((stage_seconds(run), time.perf_counter() - t0))
+            folders[label] = run
+    runs = {label: (folders[label], {s: statistics.median(t[0][s] for t in ts) for s in STAGES},
+                    statistics.median(t[1] for t in ts)) for label, ts in tries.items()}
+    n_frames = json.loads((runs["default"][0] / "run.json").read_text())["stages"]["ingest"]["result"]["frames"]
+    print(f"\n{recording} ({n_frames} frames; every configuration runs every stage, ingest included; "
+          f"median of {max(1, repeat)}, alternating)")
+    print(f"{'':>10} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8} {'wall':>7}")
     totals = {}
-    for label, (_, seconds, _) in runs.items():
-        total = ingest_s + sum(seconds[s] for s in STAGES)
+    for label, (_, seconds, wall) in runs.items():
+        total = statistics.median(sum(t[0][s] for s in STAGES) for t in tries[label])
         totals[label] = total
         print(f"{label:>10} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
-              + f" | {total:9.1f}s {n_frames / total:8.2f}")
+              + f" | {total:9.1f}s {n_frames / total:8.2f} {wall:6.1f}s")
+    if repeat > 1:
+        for label in ("1 worker", "one core"):
+            ratios = [sum(a[0].values()) / sum(b[0].values()) for a, b in zip(tries[label], tries["default"], strict=True)]
+            print(f"{'':>10}   all-stage speed-up of default against {label}, per try: "
+                  + ", ".join(f"{r:.2f}x" for r in ratios))
     default = runs["default"][1]
     for label in ("1 worker", "one core"):
         one = runs[label][1]
@@ -93,6 +107,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--recording", type=Path, nargs="*", help="recordings to run (default: demo + 7-Scenes)")
     ap.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of each configuration, alternating (median shown)")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_workers_"))
     recordings = list(args.recording or [])
@@ -107,7 +122,7 @@ def main() -> None:
     print(f"cores usable: {len(os.sched_getaffinity(0))}; map workers by default: "
           f"{min(2, len(os.sched_getaffinity(0)))}")
     for k, rec in enumerate(recordings):
-        bench(rec, work / f"rec{k}")
+        bench(rec, work / f"rec{k}", args.repeat)
     if args.work is None:
         shutil.rmtree(work, ignore_errors=True)
 

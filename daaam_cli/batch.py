@@ -55,9 +55,12 @@ def run_pipeline(src: Path, out: Path, cfg: Any, force: bool = False,
         if on_stage:
             on_stage(name, "start", None)
         run = stage_runner(name)
+        # Describe's text embedder loads in a process of its own where a core is free: while
+        # ingest runs (its reader thread and Parquet's writer leave a third of the second core),
+        # or, when ingest is up to date, once map's frames are mapped. Started once per process.
         if name == "ingest":
-            outcome = run(src, out, cfg, force=force)
-        elif name == "map":  # once its frames are mapped, a core is free: describe's embedder loads there
+            outcome = run(src, out, cfg, force=force, on_start=lambda: _start_text_embedder(cfg))
+        elif name == "map":
             outcome = run(out, cfg, force=force, on_frames_done=lambda: _start_text_embedder(cfg))
         else:
             outcome = run(out, cfg, force=force)

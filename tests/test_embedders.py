@@ -160,3 +160,35 @@ def test_embedder_process_errors_are_raised_in_the_caller(tmp_path):
                 proc.embedder()
     finally:
         proc.close()
+
+
+@pytest.mark.parametrize("ingest_works", [True, False])
+def test_daaam_run_starts_the_embedder_while_ingest_works_or_when_map_is_done(monkeypatch, tmp_path, ingest_works):
+    """batch.run_pipeline: the text embedder's child is started from inside ingest's work when
+    ingest runs, and from map's frames-done hook otherwise (the child is shared, so a second
+    start is free); the stages themselves are stand-ins that record the order of events."""
+    import daaam_cli.batch as batch
+
+    events: list[str] = []
+
+    def ingest(src, out, cfg, force=False, on_start=None):
+        if ingest_works and on_start is not None:
+            events.append("ingest works")
+            on_start()
+        events.append("ingest done")
+
+    def map_stage(out, cfg, force=False, on_frames_done=None):
+        events.append("map frames")
+        if on_frames_done is not None:
+            on_frames_done()
+        events.append("map done")
+
+    def other(out, cfg, force=False):
+        events.append("later stage")
+
+    runners = {"ingest": ingest, "map": map_stage}
+    monkeypatch.setattr(batch, "stage_runner", lambda name: runners.get(name, other))
+    monkeypatch.setattr(batch, "_start_text_embedder", lambda cfg: events.append("embedder started"))
+    batch.run_pipeline(tmp_path / "src", tmp_path / "run", cfg=None)
+    first = events.index("embedder started")
+    assert events[first - 1] == ("ingest works" if ingest_works else "map frames")

@@ -73,11 +73,13 @@ class _Estimation:
 
 
 def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
-               on_frame: Callable[[frames_artifact.EncodedFrame, int], None] | None = None) -> StageOutcome:
+               on_frame: Callable[[frames_artifact.EncodedFrame, int], None] | None = None,
+               on_start: Callable[[], Any] | None = None) -> StageOutcome:
     """Ingest ``src`` into the run directory ``out``.
 
     ``on_frame(frame, index)`` is called for every kept frame as it is written (the realtime
     runner feeds the map stage from it); with it the stage always runs (no up-to-date skip).
+    ``on_start()`` is called when the stage starts its work (not when it is skipped).
     With estimated poses a frame whose tracking failed is written (flagged) but not passed on.
     """
     from daaam_cli.sources.registry import open_source
@@ -92,6 +94,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
     fingerprint = fingerprint_of("ingest", section_hash, source_fp)
 
     def body() -> dict[str, Any]:
+        if on_start is not None:
+            on_start()
         source = open_source(src, cfg.ingest)
         check = StampChecker(src)
         info = source.info

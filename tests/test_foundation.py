@@ -224,3 +224,34 @@ def test_failures_are_logged_with_traceback_in_the_run_log(daaam, tmp_path):
         for h in list(root.handlers):
             if type(h).__name__ == "_RunLogHandler":
                 root.removeHandler(h)
+
+
+@pytest.mark.parametrize("raised, expected", [
+    (OSError(28, "No space left on device", "/data/run/map/fragments.parquet"),
+     "no space left on the device ('/data/run/map/fragments.parquet')"),
+    (OSError("[Errno 28] Error writing bytes to file. Detail: [errno 28] No space left on device"),  # pyarrow's
+     "no space left on the device"),
+    (PermissionError(13, "Permission denied", "/ro/run"), "permission denied ('/ro/run')"),
+])
+def test_a_full_disk_or_forbidden_folder_is_one_line_not_an_internal_error(daaam, monkeypatch, tmp_path, raised,
+                                                                          expected):
+    import daaam_cli.batch as batch
+
+    def fails(*_args, **_kwargs):
+        raise raised
+
+    monkeypatch.setattr(batch, "run_pipeline", fails)
+    rc, _, err = daaam("run", REPO / "README.md", "--out", tmp_path / "run")
+    assert rc == 2 and "internal error" not in err and "Traceback" not in err
+    assert expected in err and "rerun the same command" in err and len(err.strip().splitlines()) <= 2
+
+
+def test_other_os_errors_stay_internal_errors(daaam, monkeypatch, tmp_path):
+    import daaam_cli.batch as batch
+
+    def fails(*_args, **_kwargs):
+        raise ConnectionResetError(104, "Connection reset by peer")
+
+    monkeypatch.setattr(batch, "run_pipeline", fails)
+    rc, _, err = daaam("run", REPO / "README.md", "--out", tmp_path / "run")
+    assert rc == 1 and "internal error: ConnectionResetError" in err

@@ -111,7 +111,8 @@ class _RecordingDetector:
         return Detections(np.array([[v, v, v + 10.0, v + 10.0]]), np.array([0]), np.array([0.9]), self.classes)
 
 
-def test_stream_detects_ahead_in_a_thread_and_gives_what_prepare_gives(frames, monkeypatch):
+@pytest.mark.parametrize("ahead", [0, 2])
+def test_stream_detects_ahead_in_a_thread_and_gives_what_prepare_gives(frames, monkeypatch, ahead):
     import daaam_cli.models.registry as registry
 
     made: list[_RecordingDetector] = []
@@ -127,7 +128,7 @@ def test_stream_detects_ahead_in_a_thread_and_gives_what_prepare_gives(frames, m
     sequence = [blank, blank, *frames]
     one = FramePreparer(cfg, (0.0, 0.0, 1.0))
     plain = [one.prepare(f) for f in sequence]
-    streamed = list(FramePreparer(cfg, (0.0, 0.0, 1.0)).stream(iter(sequence), ahead=2))
+    streamed = list(FramePreparer(cfg, (0.0, 0.0, 1.0)).stream(iter(sequence), ahead=ahead))
     assert len(made) == 2 and len(streamed) == len(sequence)
     for a, b in zip(plain, streamed, strict=True):
         assert b.frame is a.frame and a.guided == b.guided and a.detector_status == b.detector_status

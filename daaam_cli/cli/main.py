@@ -116,15 +116,51 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # a bug: say so, keep the traceback behind --debug and in RUN/run.log
+    except OSError as exc:
+        message = _environment_error(exc)
+        if message is None:  # not the machine's doing: a bug, handled below
+            return _internal_error(exc, debug)
         from daaam_cli.cli.options import log_failure
 
-        log_failure(f"internal error: {type(exc).__name__}: {exc}")
-        if debug:
-            raise
-        print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
-              file=sys.stderr)
-        return 1
+        log_failure(message)
+        from rich.text import Text
+
+        from daaam_cli.cli.console import console
+
+        console.print(Text.assemble(("error: ", "bold red"), message), soft_wrap=True)
+        return 2
+    except Exception as exc:  # a bug: say so, keep the traceback behind --debug and in RUN/run.log
+        return _internal_error(exc, debug)
+
+
+def _internal_error(exc: Exception, debug: bool) -> int:
+    from daaam_cli.cli.options import log_failure
+
+    log_failure(f"internal error: {type(exc).__name__}: {exc}")
+    if debug:
+        raise exc
+    print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+          file=sys.stderr)
+    return 1
+
+
+def _environment_error(exc: OSError) -> str | None:
+    """One line for an OSError the machine caused (a full disk, a read-only or forbidden
+    folder), None for any other. The stage that hit it is marked failed; its outputs were
+    written to temporary names, so nothing half-written is left for a later stage to trust."""
+    import errno
+
+    code = exc.errno
+    if code is None and "No space left on device" in str(exc):  # pyarrow's IO errors carry no errno
+        code = errno.ENOSPC
+    if code not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM):
+        return None
+    where = f" ('{exc.filename}')" if exc.filename else ""
+    what = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
+            errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+            errno.EPERM: "operation not permitted"}[code]
+    return (f"{what}{where}: free space or fix the permissions and rerun the same command "
+            "(finished stages are kept and skipped)")
 
 
 def entry() -> None:

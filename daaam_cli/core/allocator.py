@@ -5,9 +5,11 @@ gives the pages back on ``free``, and trims the heap top once 128 kB are free th
 allocates a few MB per frame (decompressed MCAP chunks, Parquet pages, frames pickled to the
 map's prepare process) then faults every page of every frame in again: ingest of the demo took
 1.6 M minor page faults and 6 s of system time of its 20 s, and the map step with two workers
-4 M faults. Keeping big blocks in the heap (served by ``mmap`` only above 32 MB, the most glibc
-allows) and letting up to 256 MB stay free at its top before trimming cuts that to 75 k faults
-and 1 s (ingest 20 → 12 s); the peak grows by about 25 MB.
+4 M faults. Keeping frame-sized blocks in the heap (served by ``mmap`` only above 8 MB) and
+letting up to 64 MB stay free at its top before trimming cuts that to about 0.1 M faults and
+1.5 s (ingest 20 → 12 s). 32 MB and 256 MB were no faster and kept more memory: the 30-minute
+run's optimize stage peaked 123 MB higher. Stages still start from a trimmed heap
+(:func:`daaam_cli.artifacts.run_dir.release_memory`).
 
 :func:`tune` sets both for this process (``mallopt``) and, through glibc's ``MALLOC_*_``
 variables, for the processes it spawns. A value the user has set in the environment wins.
@@ -21,8 +23,8 @@ import ctypes.util
 import os
 import sys
 
-MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc caps M_MMAP_THRESHOLD at HEAP_MAX_SIZE / 2 = 32 MB
-TRIM_THRESHOLD_BYTES = 256 * 1024 * 1024
+MMAP_THRESHOLD_BYTES = 8 * 1024 * 1024  # (glibc allows at most HEAP_MAX_SIZE / 2 = 32 MB)
+TRIM_THRESHOLD_BYTES = 64 * 1024 * 1024
 
 _M_TRIM_THRESHOLD = -1  # <malloc.h>
 _M_MMAP_THRESHOLD = -3

@@ -217,7 +217,9 @@ def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, 
             for prepared in preparer.stream(source.frames()):
                 outbox.put(_pack(prepared))
         else:
-            for prepared in preparer.stream(iter(inbox.get, None)):
+            # frames fed live (the realtime runner) are not waited for: each frame's detection
+            # overlaps its own segmentation only
+            for prepared in preparer.stream(iter(inbox.get, None), ahead=0):
                 outbox.put(_pack(prepared))
         outbox.put(_END)
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which raises it

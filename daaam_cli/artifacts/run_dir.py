@@ -218,14 +218,16 @@ class RunDir:
 
 
 def release_memory() -> None:
-    """Free what is garbage now and hand the allocator's free pages back to the system (glibc's
-    ``malloc_trim``; elsewhere only the collection), so a stage run after another in one process
-    starts from what is really alive: the fragmented heap of the map stage would otherwise stay
-    resident through every later stage."""
+    """Free what is garbage now and hand the allocators' free pages back to the system (Arrow's
+    memory pool, and glibc's ``malloc_trim``; elsewhere only the collection), so a stage run
+    after another in one process starts from what is really alive: the fragmented heap of the
+    map stage would otherwise stay resident through every later stage."""
     import ctypes
     import gc
 
     gc.collect()
+    if "pyarrow" in sys.modules:  # Arrow's own pool (mimalloc) keeps freed pages until asked
+        sys.modules["pyarrow"].default_memory_pool().release_unused()
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL("libc.so.6").malloc_trim(0)

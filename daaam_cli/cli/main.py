@@ -84,19 +84,11 @@ def main(argv: list[str] | None = None) -> int:
             result = cmd.main(args=args, prog_name="daaam", standalone_mode=False)
         return int(result or 0) if isinstance(result, int) else 0
     except DaaamError as exc:
-        from daaam_cli.cli.options import log_failure
-
-        log_failure(str(exc))
         if debug:
             import traceback
 
             traceback.print_exc()
-        from rich.text import Text
-
-        from daaam_cli.cli.console import console
-
-        console.print(Text.assemble(("error: ", "bold red"), str(exc)), soft_wrap=True)
-        return exc.exit_code
+        return _user_error(str(exc), exc.exit_code)
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
     except typer.Abort:
@@ -120,17 +112,21 @@ def main(argv: list[str] | None = None) -> int:
         message = _environment_error(exc)
         if message is None:  # not the machine's doing: a bug, handled below
             return _internal_error(exc, debug)
-        from daaam_cli.cli.options import log_failure
-
-        log_failure(message)
-        from rich.text import Text
-
-        from daaam_cli.cli.console import console
-
-        console.print(Text.assemble(("error: ", "bold red"), message), soft_wrap=True)
-        return 2
+        return _user_error(message, 2)
     except Exception as exc:  # a bug: say so, keep the traceback behind --debug and in RUN/run.log
         return _internal_error(exc, debug)
+
+
+def _user_error(message: str, exit_code: int) -> int:
+    """One line on stderr (the traceback goes to RUN/run.log only)."""
+    from rich.text import Text
+
+    from daaam_cli.cli.console import console
+    from daaam_cli.cli.options import log_failure
+
+    log_failure(message)
+    console.print(Text.assemble(("error: ", "bold red"), message), soft_wrap=True)
+    return exit_code
 
 
 def _internal_error(exc: Exception, debug: bool) -> int:

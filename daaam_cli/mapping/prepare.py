@@ -81,14 +81,10 @@ class FramePreparer:
             self.detector, self.detector_status = load_detector(self.cfg.detector)
         guided = self.detector is not None
         if guided:
-            if self._detects(self._count) and detect is not None:
-                loading_s = time.perf_counter() - t
-                dets, detect_s = detect(frame.rgb)  # its own time, not the wait for it
-                ticks["detect"] = loading_s + detect_s
-            else:
-                if self._detects(self._count):
-                    dets = self.detector.detect(frame.rgb)
-                ticks["detect"] = time.perf_counter() - t
+            ticks["detect"] = time.perf_counter() - t  # loading the detector, when it loaded now
+            if self._detects(self._count):
+                dets, detect_s = (detect or self._timed_detect)(frame.rgb)
+                ticks["detect"] += detect_s  # the detection's own time, not a wait for it
         self._count += 1
         up = getattr(self.segmenter, "up_world", None)
         return PreparedFrame(frame, valid, segments, guided, dets, make_view(frame), ticks, dict(self.detector_status),
@@ -99,6 +95,10 @@ class FramePreparer:
     def _detects(self, count: int) -> bool:
         return count % self.cfg.detector.every_n_frames == 0
 
+    def _timed_detect(self, rgb: np.ndarray) -> tuple[Any, float]:
+        t = time.perf_counter()
+        return self.detector.detect(rgb), time.perf_counter() - t
+
     def stream(self, frames: Iterable[RGBDFrame], ahead: int = 2) -> Iterator[PreparedFrame]:
         """:meth:`prepare` of every frame, in order, with each detection run in a thread of its
         own up to ``ahead`` frames before its frame is segmented: cv2's forward pass releases
@@ -106,10 +106,6 @@ class FramePreparer:
         the process gets what the other one leaves of the second core. The results are
         :meth:`prepare`'s (one detector, used by that thread alone, in frame order)."""
         from concurrent.futures import ThreadPoolExecutor
-
-        def timed(rgb: np.ndarray) -> tuple[Any, float]:
-            t = time.perf_counter()
-            return self.detector.detect(rgb), time.perf_counter() - t
 
         pool = ThreadPoolExecutor(1, thread_name_prefix="daaam-map-detect")
         pending: deque[list[Any]] = deque()  # [frame, its detection's future or None]
@@ -123,10 +119,10 @@ class FramePreparer:
                 if self.detector is not None:  # submitted in frame order, frames queued before it loaded too
                     for k, item in enumerate(pending):
                         if item[1] is None and self._detects(self._count + k):
-                            item[1] = pool.submit(timed, item[0].rgb)
+                            item[1] = pool.submit(self._timed_detect, item[0].rgb)
                 frame, future = pending.popleft()
                 yield self.prepare(frame, (lambda _rgb, f=future: f.result()) if future is not None
-                                   else (lambda rgb: pool.submit(timed, rgb).result()))
+                                   else (lambda rgb: pool.submit(self._timed_detect, rgb).result()))
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 

@@ -5,13 +5,14 @@ runs the default configuration pinned to one CPU (the process and its children: 
 workers come out as 1, and describe's threads and text-embedder child share that core), which
 is what the whole pipeline gets from the second core.
 
-    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N]
+    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N] [--ceiling]
 
 Without ``--recording`` it simulates the demo apartment (``daaam sim --preset apartment --seed
 1``, as ``make demo``) and adds ``../shared/data/7scenes_redkitchen_tsdf`` when that folder
 exists. Each configuration runs the whole ``daaam run`` (ingest included) in a folder of its
-own, one after the other (never at the same time); "wall" is the command's wall time,
-process start and imports included.
+own, one after the other (never at the same time). "all stages" runs from the first stage's
+start to the last one's end (with two workers the map runs alongside ingest, so the stage
+columns overlap there); "wall" is the command's wall time, process start and imports included.
 """
 
 from __future__ import annotations
@@ -33,16 +34,51 @@ VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/su
             "optimize/summary.json", "cluster/summary.json", "export/summary.json"}
 
 
-def daaam(*args: object, one_core: bool = False) -> None:
+def daaam(*args: object, one_core: bool = False, wait: bool = True) -> subprocess.Popen:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     pin = (lambda: os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})) if one_core else None
-    subprocess.run([sys.executable, "-m", "daaam_cli", *map(str, args)], check=True, env=env, preexec_fn=pin,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen([sys.executable, "-m", "daaam_cli", *map(str, args)], env=env, preexec_fn=pin,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if wait and proc.wait() != 0:
+        raise SystemExit(f"daaam {' '.join(map(str, args))} failed (exit {proc.returncode})")
+    return proc
+
+
+def ceiling(recording: Path, work: Path) -> None:
+    """What two cores give this machine on this work at best: two independent one-worker runs
+    at once against one alone (twice each, alternating). Their throughput ratio, 2 × alone ÷
+    together, bounds any two-core speed-up of the same work (virtual cores that share a
+    physical one, or a host that caps the second, give less than 2)."""
+    import statistics
+
+    alone, together = [], []
+    for k in range(2):
+        run = work / "ceiling" / f"alone{k}"
+        shutil.rmtree(run, ignore_errors=True)
+        daaam("run", recording, "--out", run, "--set", "map.workers=1")
+        alone.append(stage_seconds(run)["all"])
+        runs = [work / "ceiling" / f"pair{k}_{j}" for j in range(2)]
+        for r in runs:
+            shutil.rmtree(r, ignore_errors=True)
+        procs = [daaam("run", recording, "--out", r, "--set", "map.workers=1", wait=False) for r in runs]
+        if any(p.wait() != 0 for p in procs):
+            raise SystemExit("a one-worker run of the pair failed")
+        together.extend(stage_seconds(r)["all"] for r in runs)
+    a, t = statistics.median(alone), statistics.median(together)
+    print(f"machine ceiling: one one-worker run alone {a:.1f} s (tries {', '.join(f'{x:.1f}' for x in alone)}); "
+          f"two at once {t:.1f} s each (tries {', '.join(f'{x:.1f}' for x in together)})")
+    print(f"                 two cores give {2 * a / t:.2f}x one core's throughput on this work "
+          "(the most any two-worker run could reach)")
 
 
 def stage_seconds(run: Path) -> dict[str, float]:
+    """Each stage's seconds, and under "all" the time from the first stage's start to the last
+    one's end (stages that ran at once, as ingest and map with two workers, count once)."""
     stages = json.loads((run / "run.json").read_text())["stages"]
-    return {s: float(stages[s]["seconds"]) for s in stages}
+    seconds = {s: float(stages[s]["seconds"]) for s in stages}
+    seconds["all"] = (max(float(r["started_unix"]) + float(r["seconds"]) for r in stages.values())
+                      - min(float(r["started_unix"]) for r in stages.values()))
+    return seconds
 
 
 def differing(a: Path, b: Path) -> list[str]:
@@ -83,13 +119,13 @@ def bench(recording: Path, work: Path, repeat: int = 1) -> None:
     print(f"{'':>10} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8} {'wall':>7}")
     totals = {}
     for label, (_, seconds, wall) in runs.items():
-        total = statistics.median(sum(t[0][s] for s in STAGES) for t in tries[label])
+        total = statistics.median(t[0]["all"] for t in tries[label])
         totals[label] = total
         print(f"{label:>10} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
               + f" | {total:9.1f}s {n_frames / total:8.2f} {wall:6.1f}s")
     if repeat > 1:
         for label in ("1 worker", "one core"):
-            ratios = [sum(a[0].values()) / sum(b[0].values()) for a, b in zip(tries[label], tries["default"], strict=True)]
+            ratios = [a[0]["all"] / b[0]["all"] for a, b in zip(tries[label], tries["default"], strict=True)]
             print(f"{'':>10}   all-stage speed-up of default against {label}, per try: "
                   + ", ".join(f"{r:.2f}x" for r in ratios))
     default = runs["default"][1]
@@ -108,6 +144,8 @@ def main() -> None:
     ap.add_argument("--recording", type=Path, nargs="*", help="recordings to run (default: demo + 7-Scenes)")
     ap.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each configuration, alternating (median shown)")
+    ap.add_argument("--ceiling", action="store_true",
+                    help="also measure what two cores give on this work at best (two one-worker runs at once)")
     args = ap.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_workers_"))
     recordings = list(args.recording or [])
@@ -123,6 +161,8 @@ def main() -> None:
           f"{min(2, len(os.sched_getaffinity(0)))}")
     for k, rec in enumerate(recordings):
         bench(rec, work / f"rec{k}", args.repeat)
+        if args.ceiling:
+            ceiling(rec, work / f"rec{k}")
     if args.work is None:
         shutil.rmtree(work, ignore_errors=True)
 

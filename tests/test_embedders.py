@@ -189,6 +189,9 @@ def test_daaam_run_starts_the_embedder_while_ingest_works_or_when_map_is_done(mo
     runners = {"ingest": ingest, "map": map_stage}
     monkeypatch.setattr(batch, "stage_runner", lambda name: runners.get(name, other))
     monkeypatch.setattr(batch, "_start_text_embedder", lambda cfg: events.append("embedder started"))
-    batch.run_pipeline(tmp_path / "src", tmp_path / "run", cfg=None)
+    from daaam_cli.configuration import load_config
+
+    # one map worker: ingest, then map (with two the map runs alongside ingest: test_ingest_feed)
+    batch.run_pipeline(tmp_path / "src", tmp_path / "run", cfg=load_config(overrides=["map.workers=1"]))
     first = events.index("embedder started")
     assert events[first - 1] == ("ingest works" if ingest_works else "map frames")

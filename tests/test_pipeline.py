@@ -126,6 +126,7 @@ def test_every_stage_writes_readable_artifacts(run_dir: Path):
         assert isinstance(json.loads((run_dir / rel).read_text()), dict)
     map_summary = json.loads((run_dir / layout.MAP_SUMMARY).read_text())
     assert map_summary["workers"] == 2 and map_summary["debug_images"] == 0  # what the run knew, in the file too
+    assert map_summary["mapped_while_ingesting"] is True  # with two workers `daaam run` maps as it ingests
     mesh = o3d.io.read_triangle_mesh(str(run_dir / layout.MAP_BACKGROUND_MESH))
     assert len(mesh.vertices) > 0 and len(mesh.triangles) > 0
     objects = json.loads((run_dir / layout.OPTIMIZE_OBJECTS).read_text())

@@ -16,6 +16,7 @@ import json
 import logging
 import shutil
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -67,6 +68,11 @@ class StageOutcome:
     seconds: float
     result: dict[str, Any]
     peak_rss_mb: float | None = None  # the process's peak resident memory while the stage ran
+
+
+# Two stages of one process may run at once (`daaam run` maps while it ingests): each
+# read-modify-write of a ledger holds this.
+_LEDGER = threading.RLock()
 
 
 class RunDir:
@@ -130,9 +136,10 @@ class RunDir:
 
         self.path.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.path / layout.RESOLVED_CONFIG, yaml.safe_dump(cfg_dict, sort_keys=False))
-        data = self.load()
-        data["config_hash"] = cfg_hash
-        self.save(data)
+        with _LEDGER:
+            data = self.load()
+            data["config_hash"] = cfg_hash
+            self.save(data)
 
     # -- stage execution --------------------------------------------------------------------
     def run_stage(
@@ -173,16 +180,17 @@ class RunDir:
     def _run_locked(self, stage: str, fingerprint: str, outputs: list[str], body: Callable[[], dict[str, Any]],
                     created: bool, inputs: dict[str, Any] | None) -> StageOutcome:
         self.path.mkdir(parents=True, exist_ok=True)
-        data = self.load()
-        if inputs:
-            data.setdefault("inputs", {}).update(inputs)
-        data.setdefault("stages", {})[stage] = {"status": "running", "fingerprint": fingerprint,
-                                               "started_unix": time.time()}
-        # Downstream stages of a rerun stage are stale now.
-        for later in layout.STAGES[layout.STAGES.index(stage) + 1:] if stage in layout.STAGES else []:
-            if later in data["stages"]:
-                data["stages"][later]["status"] = "stale"
-        self.save(data)
+        with _LEDGER:
+            data = self.load()
+            if inputs:
+                data.setdefault("inputs", {}).update(inputs)
+            data.setdefault("stages", {})[stage] = {"status": "running", "fingerprint": fingerprint,
+                                                   "started_unix": time.time()}
+            # Downstream stages of a rerun stage are stale now.
+            for later in layout.STAGES[layout.STAGES.index(stage) + 1:] if stage in layout.STAGES else []:
+                if later in data["stages"]:
+                    data["stages"][later]["status"] = "stale"
+            self.save(data)
         start = time.perf_counter()
         release_memory()  # what an earlier stage of this process left is not this stage's peak
         _reset_peak_rss()
@@ -194,26 +202,29 @@ class RunDir:
         except BaseException:
             if created:
                 shutil.rmtree(self.path, ignore_errors=True)
-            else:
-                data = self.load()
-                data["stages"][stage]["status"] = "failed"
-                data["stages"][stage]["seconds"] = round(time.perf_counter() - start, 3)
-                self.save(data)
+            elif self.run_json.is_file():  # (not when a stage run alongside failed and removed the folder)
+                with _LEDGER:
+                    data = self.load()
+                    record = data.setdefault("stages", {}).setdefault(stage, {"fingerprint": fingerprint})
+                    record["status"] = "failed"
+                    record["seconds"] = round(time.perf_counter() - start, 3)
+                    self.save(data)
             raise
         seconds = time.perf_counter() - start
-        data = self.load()
-        data["stages"][stage] = {
-            "status": "complete",
-            "fingerprint": fingerprint,
-            "started_unix": data["stages"][stage]["started_unix"],
-            "seconds": round(seconds, 3),
-            "outputs": outputs,
-            "result": result,
-        }
         peak = _peak_rss_mb()
-        if peak is not None:
-            data["stages"][stage]["peak_rss_mb"] = peak
-        self.save(data)
+        with _LEDGER:
+            data = self.load()
+            data["stages"][stage] = {
+                "status": "complete",
+                "fingerprint": fingerprint,
+                "started_unix": data["stages"][stage]["started_unix"],
+                "seconds": round(seconds, 3),
+                "outputs": outputs,
+                "result": result,
+            }
+            if peak is not None:
+                data["stages"][stage]["peak_rss_mb"] = peak
+            self.save(data)
         return StageOutcome(stage, False, seconds, result, peak)
 
 
@@ -226,8 +237,11 @@ def release_memory() -> None:
     import gc
 
     gc.collect()
-    if "pyarrow" in sys.modules:  # Arrow's own pool (mimalloc) keeps freed pages until asked
-        sys.modules["pyarrow"].default_memory_pool().release_unused()
+    # Arrow's own pool (mimalloc) keeps freed pages until asked (once pyarrow is imported: a stage
+    # run alongside may be importing it this instant)
+    pool = getattr(sys.modules.get("pyarrow"), "default_memory_pool", None)
+    if pool is not None:
+        pool().release_unused()
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL("libc.so.6").malloc_trim(0)

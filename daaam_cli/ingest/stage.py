@@ -13,6 +13,7 @@ from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, file_fingerprint, fingerprint_of
 from daaam_cli.core.config_fields import config_hash, to_dict
 from daaam_cli.errors import InputError
+from daaam_cli.ingest.feed import IngestFeed
 
 
 class StampChecker:
@@ -74,13 +75,16 @@ class _Estimation:
 
 def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                on_frame: Callable[[frames_artifact.EncodedFrame, int], None] | None = None,
-               on_start: Callable[[], Any] | None = None) -> StageOutcome:
+               on_start: Callable[[], Any] | None = None, feed: IngestFeed | None = None) -> StageOutcome:
     """Ingest ``src`` into the run directory ``out``.
 
     ``on_frame(frame, index)`` is called for every kept frame as it is written (the realtime
     runner feeds the map stage from it); with it the stage always runs (no up-to-date skip).
     ``on_start()`` is called when the stage starts its work (not when it is skipped).
     With estimated poses a frame whose tracking failed is written (flagged) but not passed on.
+    ``feed`` (:class:`~daaam_cli.ingest.feed.IngestFeed`) gets every written frame when the poses
+    are given (a map stage runs alongside); unlike ``on_frame`` it leaves the stage's semantics
+    alone (skipped when up to date, poses estimated with loop closure).
     """
     from daaam_cli.sources.registry import open_source
 
@@ -109,6 +113,7 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
             "up_world": info.up_world,
             "platform": info.platform,
         }
+        live = feed is not None and feed.open(extra, estimate is None, fingerprint)
         first_ns = last_ns = None
         kept = 0
         seen = 0
@@ -128,6 +133,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                 writer.add(frame)
                 if on_frame is not None and frame.T_world_cam is not None:
                     on_frame(frame, kept)
+                if live:
+                    feed.put(frame, kept)
                 kept += 1
                 size = (frame.intrinsics.width, frame.intrinsics.height)
                 first_ns = frame.stamp_ns if first_ns is None else first_ns
@@ -141,6 +148,8 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
                     f"({st.candidate_frames} candidates, {st.dropped_no_pair} without a colour/depth partner, "
                     f"{st.dropped_no_pose} without a pose within {cfg.ingest.pose_tolerance_s} s)"
                 )
+            if live:
+                feed.close_frames()  # the map goes on while the file is finished
         st = source.stats
         poses: dict[str, Any] = {"source": "given"}
         if estimate is not None:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
+from daaam_cli.mapping.frame_ring import FrameReader, FrameRing
 from daaam_cli.mapping.segment import Segment, make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.views import DepthView, make_view
@@ -144,8 +145,8 @@ def prepared_frames(preparer: FramePreparer, frames: Iterable[RGBDFrame] | Frame
     Two or more: a child process with a preparer of the same config (``preparer`` itself stays
     untouched) prepares up to ``ahead`` frames before the caller takes them; given a
     :class:`FrameFile` both processes decode it (1.3 ms a frame on the demo, where sending a
-    640×480 frame back through the pipe cost the caller 4 ms), otherwise the frames are sent to
-    it. An error in the child is raised here; leaving the loop early stops it."""
+    640×480 frame back through the pipe cost the caller 4 ms), otherwise the frames are handed
+    to it through shared memory (:mod:`daaam_cli.mapping.frame_ring`). An error in the child is raised here; leaving the loop early stops it."""
     if workers <= 1:
         for frame in (frames.frames() if isinstance(frames, FrameFile) else frames):
             yield preparer.prepare(frame)
@@ -213,10 +214,14 @@ def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, 
             for prepared in preparer.stream(source.frames()):
                 outbox.put(_pack(prepared))
         else:
-            # frames fed live (the realtime runner) are not waited for: each frame's detection
-            # overlaps its own segmentation only
-            for prepared in preparer.stream(iter(inbox.get, None), ahead=0):
-                outbox.put(_pack(prepared))
+            # frames fed live (the realtime runner, `daaam run` mapping while it ingests) are not
+            # waited for: each frame's detection overlaps its own segmentation only
+            reader = FrameReader()
+            try:
+                for prepared in preparer.stream(map(reader.unpack, iter(inbox.get, None)), ahead=0):
+                    outbox.put(_pack(prepared))
+            finally:
+                reader.close()
         outbox.put(_END)
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent, which raises it
         outbox.put(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc(), _picklable(exc)))
@@ -243,14 +248,15 @@ class _ChildPreparer:
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.feed_error: list[BaseException] = []
+        self.ring = FrameRing(slots=2 * max(1, ahead) + 4)  # frames sent to the child, through shared memory
 
     def _feed(self, frames: Iterable[RGBDFrame]) -> None:
         try:
             for frame in frames:  # decoding happens here, off the consuming thread
                 with self.lock:
                     self.sent.append(frame)
-                item = _for_transfer(frame, self.cfg)
-                while not self.stop.is_set():
+                item = self.ring.pack(_for_transfer(frame, self.cfg), self.stop)
+                while item is not None and not self.stop.is_set():
                     try:
                         self.inbox.put(item, timeout=0.1)
                         break
@@ -296,6 +302,7 @@ class _ChildPreparer:
                 else:
                     with self.lock:
                         frame = self.sent.popleft()
+                    self.ring.release()  # the child has read it: its slot may take a later frame
                 yield _unpack(item, frame)
             if self.feed_error:
                 raise self.feed_error[0]
@@ -309,3 +316,4 @@ class _ChildPreparer:
             for q in (self.inbox, self.outbox):
                 q.cancel_join_thread()
                 q.close()
+            self.ring.close()

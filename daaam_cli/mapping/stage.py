@@ -16,6 +16,7 @@ from daaam_cli.artifacts.parquet_io import TableHeader, write_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
 from daaam_cli.core.config_fields import config_hash
 from daaam_cli.errors import InputError
+from daaam_cli.ingest.feed import IngestFeed
 
 OUTPUTS = [layout.MAP_OBSERVATIONS, layout.MAP_FRAGMENTS, layout.MAP_PLACES, layout.MAP_PLACE_EDGES,
            layout.MAP_BACKGROUND_MESH, layout.MAP_TRAJECTORY, layout.MAP_CLASS_VOTES, layout.MAP_BOX_GROUPS,
@@ -168,20 +169,28 @@ def map_fingerprint(cfg: Any, ingest_fingerprint: str | None, debug_images: int)
 
 
 def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | None = None,
-            on_frames_done: Callable[[], Any] | None = None) -> StageOutcome:
+            on_frames_done: Callable[[], Any] | None = None, feed: IngestFeed | None = None) -> StageOutcome:
     """The map stage. ``on_frames_done`` is called once every frame is mapped, before the
     fragments and places are made (on one core: ``daaam run`` starts loading describe's text
-    embedder on the other then)."""
+    embedder on the other then). With ``feed`` (an opened, streaming
+    :class:`~daaam_cli.ingest.feed.IngestFeed`) the frames come from an ingest running alongside,
+    as it writes them, and the artifacts are written once that ingest has completed."""
     from daaam_cli.mapping.pipeline import MapStep
     from daaam_cli.mapping.prepare import FrameFile, map_workers, prepared_frames
 
     run = RunDir(run_path)
-    ingest = run.require_stage("ingest", hint=f"daaam ingest SRC --out {run_path}")
     frames_path = run / layout.FRAMES
-    info = frames_artifact.frames_info(frames_path)
     n_debug = cfg.map.debug_images if debug_images is None else debug_images
+    if feed is None:
+        ingest_fingerprint = run.require_stage("ingest", hint=f"daaam ingest SRC --out {run_path}").get("fingerprint")
+        info = frames_artifact.frames_info(frames_path)
+    else:
+        if n_debug:
+            raise ValueError("debug images need the number of frames: map them from the file")  # the caller's bug
+        ingest_fingerprint = feed.fingerprint
+        info = frames_artifact.FramesInfo(frames_path, 0, feed.extra, config_hash(cfg.ingest))
     section_hash = config_hash(cfg.map)
-    fingerprint = map_fingerprint(cfg, ingest.get("fingerprint"), n_debug)
+    fingerprint = map_fingerprint(cfg, ingest_fingerprint, n_debug)
 
     def body() -> dict[str, Any]:
         step = MapStep(cfg.map, info.up_world, info.platform, spill_dir=run / layout.MAP_SPILL_DIR)
@@ -195,7 +204,7 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         debug_every = max(1, info.num_frames // max(1, n_debug)) if n_debug else 0
         debug_dir = run / layout.MAP_DEBUG_DIR
         written = 0
-        frames = FrameFile(str(frames_path), stride)
+        frames = FrameFile(str(frames_path), stride) if feed is None else feed.frames(stride)
         workers = map_workers(cfg.map.workers)
         for prepared in prepared_frames(step.preparer, frames, workers):
             frame = prepared.frame
@@ -211,7 +220,10 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
         if on_frames_done is not None:
             on_frames_done()
         result = step.finish()
-        return write_map_artifacts(run, result, section_hash, info.up_world,
-                                   run_facts={"debug_images": written, "workers": workers})
+        facts: dict[str, Any] = {"debug_images": written, "workers": workers}
+        if feed is not None:
+            feed.wait_done()  # artifacts of a map whose ingest failed would be trusted by the next stage
+            facts["mapped_while_ingesting"] = True
+        return write_map_artifacts(run, result, section_hash, info.up_world, run_facts=facts)
 
     return run.run_stage("map", fingerprint, OUTPUTS, body, force=force)

@@ -150,6 +150,23 @@ def test_the_embedder_process_embeds_bit_for_bit_as_in_this_process(minilm):
     assert child is None and np.array_equal(get().embed(texts), minilm.embed(texts))
 
 
+def test_the_embedder_process_makes_no_named_semaphore_for_its_progress_bars():
+    """tqdm's default lock (sentence-transformers' progress bars) holds a multiprocessing lock, a
+    named semaphore the resource tracker reported as leaked at the end of describe; the child
+    gives tqdm a thread lock before it loads the model."""
+    import subprocess
+    import sys
+
+    script = ("import multiprocessing.synchronize as s, tqdm\n"
+              "from daaam_cli.models.embedder_process import _thread_lock_for_progress_bars as f\n"
+              "{}\n"
+              "lock = tqdm.tqdm.get_lock()\n"
+              "print(isinstance(lock, s.SemLock) or isinstance(getattr(lock, 'mp_lock', None), s.SemLock))\n")
+    named = [subprocess.run([sys.executable, "-c", script.format(call)], capture_output=True, text=True,
+                            timeout=120).stdout.strip() for call in ("pass", "f()")]
+    assert named == ["True", "False"]  # tqdm's own default; the child's
+
+
 def test_embedder_process_errors_are_raised_in_the_caller(tmp_path):
     from daaam_cli.models.embedder_process import TextEmbedderProcess
 

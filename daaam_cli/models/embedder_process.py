@@ -31,6 +31,7 @@ from daaam_cli.models.embedder import TextEmbedder, make_text_embedder, prefetch
 def _child_main(cfg: EmbedderConfig, conn: Any) -> None:
     """The child: load the embedder, report (name, model, dim), then embed each list of texts
     it is sent until it is sent None, or until the parent is gone (killed: the pipe closes)."""
+    _thread_lock_for_progress_bars()
     try:
         try:
             embedder = make_text_embedder(cfg)
@@ -47,6 +48,17 @@ def _child_main(cfg: EmbedderConfig, conn: Any) -> None:
             conn.send(reply)
     except (EOFError, OSError):  # the parent is gone
         return
+
+
+def _thread_lock_for_progress_bars() -> None:
+    """tqdm (sentence-transformers' progress bars) otherwise makes a multiprocessing lock, a named
+    semaphore that the resource tracker reports as leaked when the run ends; bars in this one
+    process need only a thread lock."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return
+    tqdm.set_lock(threading.RLock())
 
 
 def _portable(exc: BaseException) -> BaseException:

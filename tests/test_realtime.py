@@ -261,3 +261,29 @@ def test_view_feed_drops_view_updates_never_blocks_the_poster():
     assert 1 <= len(sink.cameras) < 50 and sink.cameras[-1] == 19.9  # the latest pose is always the one drawn
     assert sorted(i for ids in sink.drawn for i in ids) == [50, 150]  # objects are kept, not dropped
     assert sink.final == "final" and not feed.errors
+
+
+def test_the_sensor_starts_once_the_map_takes_frames(tmp_path, monkeypatch):
+    """With two workers the map's prepare process is started before the first frame is replayed:
+    started with the first frame, its start-up (imports, models) dropped the first second of a
+    10 Hz replay (30 of the demo's 1200 frames, all of its drops)."""
+    import multiprocessing as mp
+
+    from test_ingest_feed import _scene
+
+    import daaam_cli.ingest.stage as ingest_stage
+    from daaam_cli.configuration import load_config
+    from daaam_cli.realtime.runner import run_realtime
+
+    real = ingest_stage.run_ingest
+    alive_at_start: list[bool] = []
+
+    def ingest(*args, **kwargs):
+        alive_at_start.append(any(p.name == "daaam-map-prepare" and p.is_alive() for p in mp.active_children()))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ingest_stage, "run_ingest", ingest)
+    cfg = load_config(overrides=["map.workers=2", "map.detector.every_n_frames=0", "describe.window_frames=20"])
+    summary = run_realtime(_scene(tmp_path / "scene"), tmp_path / "run", cfg, speed=50.0, on_overrun="wait")
+    assert alive_at_start == [True]
+    assert summary["realtime"]["frames_mapped"] == summary["realtime"]["frames_in"] > 0

@@ -140,18 +140,22 @@ def map_workers(requested: int) -> int:
 
 
 def prepared_frames(preparer: FramePreparer, frames: Iterable[RGBDFrame] | FrameFile, workers: int,
-                    ahead: int = 4) -> Iterator[PreparedFrame]:
+                    ahead: int = 4, on_started: Callable[[], Any] | None = None) -> Iterator[PreparedFrame]:
     """Every frame of ``frames`` prepared, in order. One worker: ``preparer`` in this thread.
     Two or more: a child process with a preparer of the same config (``preparer`` itself stays
     untouched) prepares up to ``ahead`` frames before the caller takes them; given a
     :class:`FrameFile` both processes decode it (1.3 ms a frame on the demo, where sending a
     640×480 frame back through the pipe cost the caller 4 ms), otherwise the frames are handed
-    to it through shared memory (:mod:`daaam_cli.mapping.frame_ring`). An error in the child is raised here; leaving the loop early stops it."""
+    to it through shared memory (:mod:`daaam_cli.mapping.frame_ring`). An error in the child is
+    raised here; leaving the loop early stops it. ``on_started()`` is called once the child has
+    been started (one worker: at once), before the first frame is taken from ``frames``."""
     if workers <= 1:
+        if on_started is not None:
+            on_started()
         for frame in (frames.frames() if isinstance(frames, FrameFile) else frames):
             yield preparer.prepare(frame)
         return
-    yield from _ChildPreparer(preparer.cfg, preparer.up_world, ahead).run(frames)
+    yield from _ChildPreparer(preparer.cfg, preparer.up_world, ahead).run(frames, on_started)
 
 
 @dataclass(frozen=True)
@@ -278,11 +282,14 @@ class _ChildPreparer:
                 if not self.proc.is_alive():
                     raise RuntimeError(f"the map's prepare process died (exit code {self.proc.exitcode})") from None
 
-    def run(self, frames: Iterable[RGBDFrame] | FrameFile) -> Iterator[PreparedFrame]:
+    def run(self, frames: Iterable[RGBDFrame] | FrameFile,
+            on_started: Callable[[], Any] | None = None) -> Iterator[PreparedFrame]:
         source = frames if isinstance(frames, FrameFile) else None
         self.proc = self.ctx.Process(target=_child_main, args=(self.cfg, self.up_world, self.inbox, self.outbox, source),
                                      name="daaam-map-prepare", daemon=True)
         self.proc.start()
+        if on_started is not None:
+            on_started()
         feeder = threading.Thread(target=self._feed, args=(() if source else frames,), name="daaam-map-feed",
                                   daemon=True)
         feeder.start()

@@ -22,7 +22,6 @@ be rerun in batch afterwards.
 
 from __future__ import annotations
 
-import itertools
 import queue
 import threading
 import time
@@ -194,19 +193,19 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
         try:
             held: dict[int, Any] = {}
             current = 0
-            frames = incoming()
-            first = next(frames, None)
-            if first is None:
-                return
+            # made (and with two workers the prepare process started) before the sensor's first
+            # frame: a map that starts up while the frames come in drops the first second of them
             up = state.get("up_world")
             step = MapStep(cfg.map, None if up is None else np.asarray(up, dtype=np.float64),
                            state.get("platform"), spill_dir=Path(out) / layout.MAP_SPILL_DIR)
-            state["step"] = step
-            size_wh = (first.intrinsics.width, first.intrinsics.height)
+            size_wh: tuple[int, int] | None = None
             # with two workers the next frames are segmented while this one is tracked and integrated
-            for prepared in prepared_frames(step.preparer, itertools.chain([first], frames),
-                                            map_workers(cfg.map.workers)):
+            for prepared in prepared_frames(step.preparer, incoming(), map_workers(cfg.map.workers),
+                                            on_started=mapper_ready.set):
                 frame = prepared.frame
+                if size_wh is None:
+                    state["step"] = step
+                    size_wh = (frame.intrinsics.width, frame.intrinsics.height)
                 w = frame.index // W
                 if w != current:
                     emit(step, current, held, size_wh)
@@ -225,6 +224,7 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
         except BaseException as exc:  # surfaced by the main thread
             errors.append(exc)
         finally:
+            mapper_ready.set()
             windows_q.put(_DONE)
 
     def emit(step: Any, w: int, held: dict[int, Any], size_wh: tuple[int, int]) -> None:
@@ -292,8 +292,11 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     from daaam_cli.models.embedder_process import text_embedder_ahead
 
     text_embedder, _ = text_embedder_ahead(cfg.describe.embedder)  # ready when the last window is described
+    mapper_ready = threading.Event()
     for t in threads:
         t.start()
+    while not mapper_ready.wait(0.1):  # the sensor starts once the map takes frames
+        pass
     try:
         ingest = run_ingest(Path(src), Path(out), cfg, force=True, on_frame=on_frame)
     finally:

@@ -98,6 +98,7 @@ def _ingest_and_map(src: Path, out: Path, cfg: Any, force: bool,
     other); an interrupt stops both. A run folder this call created is removed when ingest did
     not complete, as a failed ingest does on its own.
     """
+    import dataclasses
     import shutil
     import threading
 
@@ -121,15 +122,18 @@ def _ingest_and_map(src: Path, out: Path, cfg: Any, force: bool,
     thread.start()
     outcomes: dict[str, StageOutcome] = {}
 
-    def ingest_done() -> None:
+    def ingest_done(alongside: bool = False) -> None:
         outcomes["ingest"] = feed.wait_done()
-        report("ingest", "done", outcomes["ingest"])
+        shown = outcomes["ingest"]
+        if alongside:  # (for the progress line only: the ledger's result is the stage's own)
+            shown = dataclasses.replace(shown, result={**shown.result, "map_alongside": True})
+        report("ingest", "done", shown)
         report("map", "start")
 
     try:
         if feed.wait_open():
             def frames_done() -> None:
-                ingest_done()
+                ingest_done(alongside=True)
                 _start_text_embedder(cfg)
 
             try:

@@ -66,10 +66,16 @@ def _leftovers() -> list[str]:
 
 def test_the_map_takes_the_frames_as_ingest_writes_them(scene, tmp_path):
     events: list[tuple[str, str]] = []
-    out = batch._ingest_and_map(scene, tmp_path / "run", _cfg(), False, lambda name, event, *_: events.append(
-        (name, event)))
+    shown = {}
+
+    def report(name, event, outcome=None):
+        events.append((name, event))
+        shown[name] = outcome
+
+    out = batch._ingest_and_map(scene, tmp_path / "run", _cfg(), False, report)
     assert set(out) == {"ingest", "map"} and not any(o.skipped for o in out.values())
     assert events == [("ingest", "done"), ("map", "start"), ("map", "done")]  # ingest's line once all is mapped
+    assert shown["ingest"].result["map_alongside"] and "map_alongside" not in out["ingest"].result  # the line says
     summary = json.loads((tmp_path / "run" / layout.MAP_SUMMARY).read_text())
     assert summary["mapped_while_ingesting"] is True and summary["frames"] == NUM_FRAMES
     assert {s: r["status"] for s, r in _stages(tmp_path / "run").items()} == {"ingest": "complete", "map": "complete"}

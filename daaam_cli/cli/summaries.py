@@ -170,9 +170,9 @@ class PipelineProgress:
         r = outcome.result
         detail = {
             "ingest": lambda: f"{r.get('frames')} frames, {r.get('duration_s')} s at {r.get('rate_hz')} Hz"
-                              + _estimated_poses(r),
+                              + _estimated_poses(r) + (", mapped as they came" if r.get("map_alongside") else ""),
             "map": lambda: f"{r.get('fragments')} fragments, {r.get('places')} places, {r.get('background_triangles')} "
-                           "background triangles",
+                           "background triangles" + (" (alongside ingest)" if r.get("mapped_while_ingesting") else ""),
             "describe": lambda: f"{r.get('descriptions')} descriptions of {r.get('fragments_described')} fragments in "
                                 f"{r.get('windows')} windows",
             "optimize": lambda: f"{r.get('objects')} objects from {r.get('fragments')} fragments"

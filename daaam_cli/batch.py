@@ -136,12 +136,7 @@ def _ingest_and_map(src: Path, out: Path, cfg: Any, force: bool,
                 ingest_done(alongside=True)
                 _start_text_embedder(cfg)
 
-            try:
-                outcomes["map"] = run_map(out, cfg, force=force, on_frames_done=frames_done, feed=feed)
-            except Exception:
-                feed.detach()  # ingest finishes its file, as it would have before the map
-                thread.join()
-                raise
+            outcomes["map"] = run_map(out, cfg, force=force, on_frames_done=frames_done, feed=feed)
             if "ingest" not in outcomes:  # the map was up to date: it took no frames
                 feed.detach()
                 ingest_done()
@@ -151,8 +146,11 @@ def _ingest_and_map(src: Path, out: Path, cfg: Any, force: bool,
             outcomes["map"] = run_map(out, cfg, force=force, on_frames_done=lambda: _start_text_embedder(cfg))
         report("map", "done", outcomes["map"])
         return outcomes
-    except BaseException:
-        feed.stop()  # an interrupt: ingest stops at its next frame
+    except BaseException as exc:
+        if isinstance(exc, Exception):
+            feed.detach()  # a failed map: ingest finishes its file, as it would have before the map
+        else:
+            feed.stop()  # an interrupt: ingest stops at its next frame
         thread.join()
         if created and feed.outcome is None:
             shutil.rmtree(out, ignore_errors=True)

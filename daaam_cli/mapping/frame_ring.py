@@ -65,8 +65,7 @@ class FrameRing:
             if stop.is_set():
                 return None
         slot, self._next = self._next, (self._next + 1) % self.slots
-        base, layout = slot * self.slot_bytes, []
-        offset = base
+        layout, offset = [], slot * self.slot_bytes
         for key, a in arrays:
             view = np.ndarray(a.shape, a.dtype, buffer=self._shm.buf, offset=offset)
             view[...] = a

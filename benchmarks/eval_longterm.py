@@ -4,7 +4,9 @@ For each recording (the small preset stretched to ``--duration`` seconds for eve
 ``--seeds``, and with ``--long`` the 30-minute long preset, seed 7): `daaam sim` → `daaam run` →
 `daaam eval memory`, then one row of its ``longterm`` block (``daaam_cli/evaluate/longterm.py``):
 graph objects / considered ground-truth objects, recall and precision, the share of static
-objects with two or more nodes, nodes per found object, first/last-seen error (median / p90 of
+objects with two or more nodes and nodes per found object (each three ways: the issue's count of
+every node within reach, the count of nodes nearest to the object, and what a perfect memory
+scores under the first), first/last-seen error (median / p90 of
 the nearest node), removals and moves known at the end, and moved objects remembered at each of
 their places. Recordings run ``--jobs`` at a time (one process each).
 
@@ -59,8 +61,16 @@ def row(name: str, doc: dict) -> str:
 
     events = [e for e in lt["event_rows"] if e["known"] is not None]
     moved = [p.get("found", False) for mv in doc.get("moved_objects", []) for p in mv["placements"]]
-    dup = "-" if lt["duplicated_share"] is None else f"{100 * lt['duplicated_share']:.0f} %"
-    nodes = "-" if lt["nodes_per_found_object"] is None else f"{lt['nodes_per_found_object']:.2f}"
+    def pct(key: str) -> str:
+        return "-" if lt.get(key) is None else f"{100 * lt[key]:.0f} %"
+
+    def num(key: str) -> str:
+        return "-" if lt.get(key) is None else f"{lt[key]:.2f}"
+
+    # the issue's count (neighbours within reach included) · each node for its nearest object · a perfect memory
+    dup = " · ".join(pct(k) for k in ("duplicated_share", "duplicated_share_assigned", "ground_truth_duplicated_share"))
+    nodes = " · ".join(num(k) for k in ("nodes_per_found_object", "nodes_per_found_object_assigned",
+                                          "ground_truth_nodes_per_found_object"))
     return (f"| {name} | {m['num_graph_objects']} / {m['num_gt_considered']} | {100 * (m['recall'] or 0):.1f} % | "
             f"{100 * (m['precision'] or 0):.1f} % | {dup} | {nodes} | "
             f"{sec('first_seen_error_median_s')} / {sec('first_seen_error_p90_s')} s | "
@@ -94,6 +104,8 @@ def main() -> None:
     else:
         with tempfile.TemporaryDirectory(prefix="daaam_longterm_") as tmp:
             docs = go(Path(tmp))
+    print("\nDuplicates and nodes per found object, three ways: every node within the object's reach (neighbours "
+          "included) · each node for its nearest ground-truth object only · a perfect memory under the first count")
     print("\n| recording | graph objects / GT | recall | precision | static objects with ≥ 2 nodes | "
           "nodes per found object | first-seen error median / p90 | last-seen error median / p90 | "
           "removals and moves known at the end | moved objects' places remembered |")

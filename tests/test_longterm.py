@@ -115,6 +115,11 @@ def test_longterm_metrics_by_hand(tmp_path):
     by_id = {r["gt_id"]: r for r in m["objects"]}
     assert (by_id[1]["nodes"], by_id[3]["nodes"], by_id[4]["nodes"]) == (1, 2, 2)
     assert m["duplicated"] == 2 and abs(m["nodes_per_found_object"] - 5 / 3) < 1e-9
+    # each node for its nearest object only: the mug's node is not the table's duplicate
+    assert (by_id[1]["nodes_assigned"], by_id[3]["nodes_assigned"], by_id[4]["nodes_assigned"]) == (1, 2, 1)
+    assert m["duplicated_share_assigned"] == 1 / 3 and abs(m["nodes_per_found_object_assigned"] - 4 / 3) < 1e-9
+    # a perfect memory (the ground truth as the graph) under the first count: the mug is within the table's reach
+    assert m["ground_truth_duplicated_share"] == 1 / 3 and abs(m["ground_truth_nodes_per_found_object"] - 4 / 3) < 1e-9
     # nearest nodes: mug → 10 (|2.1-2|, |5-5|), plant → 13 (|1.5-1|, |9-20|), table → 15 (0, 0)
     assert by_id[1]["first_seen_error_s"] == 0.1 and by_id[3]["last_seen_error_s"] == 11.0
     rows = {r["type"]: r for r in m["event_rows"]}

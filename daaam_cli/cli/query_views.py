@@ -174,9 +174,16 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
             return "-" if lt.get(key) is None else f"{lt[key]:.1f}"
         share = "-" if lt["duplicated_share"] is None else f"{100 * lt['duplicated_share']:.1f} %"
         nodes = "-" if lt["nodes_per_found_object"] is None else f"{lt['nodes_per_found_object']:.2f}"
+        def pair(key: str, pct: bool = False) -> str:
+            a, b = lt.get(f"{key}_assigned"), lt.get(f"ground_truth_{key}")
+            show = (lambda v: "-" if v is None else f"{100 * v:.1f} %") if pct else \
+                (lambda v: "-" if v is None else f"{v:.2f}")
+            return f"{show(a)} / {show(b)}"
         rows += [
             ("static objects: found / with duplicates", f"{lt['found']} of {lt['static_objects']} / {share}"),
             ("graph nodes per found static object", nodes),
+            ("  with duplicates: nearest-object count / a perfect memory's", pair("duplicated_share", pct=True)),
+            ("  nodes per found: nearest-object count / a perfect memory's", pair("nodes_per_found_object")),
             ("first-seen error median / p90 (s, nearest node)",
              f"{sec('first_seen_error_median_s')} / {sec('first_seen_error_p90_s')}"),
             ("last-seen error median / p90 (s, nearest node)",

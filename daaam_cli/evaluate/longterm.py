@@ -8,6 +8,13 @@ Protocol, for simulator ground truth:
   or a placement) within ``max(min_reach_m, half its largest side)`` of it. ``found``: at least
   one; ``duplicated``: two or more. ``nodes_per_found_object`` is the mean count over the found
   ones, ``duplicated_share`` the share of found objects with duplicates.
+- That count also takes in the nodes of *other* objects within reach (a mug on a table lies
+  within the table's reach), so even a perfect memory scores above 1. Two figures go with it:
+  ``ground_truth_*``, the same count with the ground truth's own objects as the graph (one node
+  per considered object, at each of its placements: what a perfect memory scores), and
+  ``*_assigned``, where each graph object counts only for the considered ground-truth object
+  nearest to it (at any placement), so a neighbour is not a duplicate and a perfect memory
+  scores 1.
 - **Timelines**: for the nearest of those nodes, ``|first_seen_s − first visible|`` and
   ``|last_seen_s − last visible|``; median and 90th percentile.
 - **Events**: for every ``removed`` and ``moved`` event, the memory as it stands at the end of
@@ -77,6 +84,19 @@ def present_at(o: ObjectNode, xyz: np.ndarray, t_s: float, radius_m: float) -> b
                for p in o.placements)
 
 
+def _nearest(positions: Sequence[np.ndarray], places: Sequence[np.ndarray]) -> list[int]:
+    """For each graph object (its positions), the index of the nearest of ``places`` (each a
+    ground-truth object's placements); -1 when there are none."""
+    if not places:
+        return [-1] * len(positions)
+    return [int(np.argmin([np.linalg.norm(p[:, None, :] - q[None, :, :], axis=2).min() for q in places]))
+            for p in positions]
+
+
+def _share_duplicated(counts: Sequence[int]) -> float | None:
+    return sum(1 for c in counts if c >= 2) / len(counts) if counts else None
+
+
 def _largest_side(o: ObjectNode) -> float:
     return float(np.max(np.asarray(o.bbox_max_xyz, np.float64) - np.asarray(o.bbox_min_xyz, np.float64)))
 
@@ -92,16 +112,21 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
         return max(min_reach_m, 0.5 * float(np.max(g.size_xyz))) if g is not None and g.size_xyz is not None \
             else min_reach_m
 
-    static = [g for g in gt_objects
-              if g.visible_s >= min_visible_s and not len(g.trajectory) and len(g.placements_xyz) == 1]
-    rows, counts, first_err, last_err = [], [], [], []
+    considered = [g for g in gt_objects if g.visible_s >= min_visible_s and len(g.placements_xyz)]
+    static = [g for g in considered if not len(g.trajectory) and len(g.placements_xyz) == 1]
+    owner = _nearest(positions, [g.placements_xyz for g in considered])
+    considered_index = {id(g): k for k, g in enumerate(considered)}
+    rows, counts, assigned_counts, first_err, last_err = [], [], [], [], []
     for g in static:
         xyz = g.placements_xyz[0]
         reach = reach_of(g)
         dist = np.array([float(np.linalg.norm(p - xyz, axis=1).min()) for p in positions]) if objects else np.zeros(0)
         near = np.flatnonzero(dist <= reach)
-        row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "nodes": int(near.size),
+        mine = [k for k in near if owner[k] == considered_index[id(g)]]
+        row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "nodes": int(near.size), "nodes_assigned": len(mine),
                                "graph_ids": sorted(objects[k].id for k in near)}
+        if mine:
+            assigned_counts.append(len(mine))
         if near.size:
             counts.append(int(near.size))
             o = objects[int(near[np.argmin(dist[near])])]
@@ -137,10 +162,17 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
 
     found = len(counts)
     duplicated = sum(1 for c in counts if c >= 2)
+    # the same count over a perfect memory: one node per considered object, at its placements
+    floor = [int(sum(1 for h in considered if np.linalg.norm(h.placements_xyz - g.placements_xyz[0], axis=1).min()
+                     <= reach_of(g))) for g in static]
     return {
         "static_objects": len(static), "found": found, "duplicated": duplicated,
         "duplicated_share": duplicated / found if found else None,
         "nodes_per_found_object": float(np.mean(counts)) if counts else None,
+        "ground_truth_duplicated_share": _share_duplicated(floor),
+        "ground_truth_nodes_per_found_object": float(np.mean(floor)) if floor else None,
+        "found_assigned": len(assigned_counts), "duplicated_share_assigned": _share_duplicated(assigned_counts),
+        "nodes_per_found_object_assigned": float(np.mean(assigned_counts)) if assigned_counts else None,
         "first_seen_error_median_s": stat_of(first_err, "median"), "first_seen_error_p90_s": stat_of(first_err, "p90"),
         "last_seen_error_median_s": stat_of(last_err, "median"), "last_seen_error_p90_s": stat_of(last_err, "p90"),
         "events": len(event_rows), "events_known": sum(1 for r in event_rows if r["known"]),

@@ -40,13 +40,13 @@ def daaam(*args: object, log: Path) -> None:
         sys.exit(f"{' '.join(cmd[2:5])} failed (exit {rc}); see {log}")
 
 
-def run_one(name: str, sim_args: list[str], work: Path) -> dict:
+def run_one(name: str, sim_args: list[str], work: Path, sets: list[str]) -> dict:
     sim, run, log = work / f"sim_{name}", work / f"run_{name}", work / f"{name}.log"
     t0 = time.perf_counter()
     if not (sim / "recording.mcap").is_file():
         daaam("sim", "--out", sim, *sim_args, log=log)
     t_sim = time.perf_counter() - t0
-    daaam("run", sim / "recording.mcap", "--out", run, log=log)
+    daaam("run", sim / "recording.mcap", "--out", run, *[a for kv in sets for a in ("--set", kv)], log=log)
     daaam("eval", "memory", run, "--ground-truth", sim / "ground_truth.json", "--out", run / "memory.json", log=log)
     doc = json.loads((run / "memory.json").read_text())
     doc["seconds"] = {"sim": t_sim, "run_and_eval": time.perf_counter() - t0 - t_sim}
@@ -87,6 +87,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2, help="recordings processed at once")
     ap.add_argument("--work", type=Path, default=None, help="keep the recordings and runs here (reused when there)")
     ap.add_argument("--out", type=Path, default=None, help="write every metric as JSON here")
+    ap.add_argument("--set", action="append", default=[], help="config override for `daaam run` (repeatable)")
     args = ap.parse_args()
     jobs = [(f"small_{int(args.duration)}s_seed{s}", ["--preset", "small", "--seed", s, "--duration", args.duration])
             for s in (int(x) for x in args.seeds.split(",") if x)]
@@ -95,7 +96,7 @@ def main() -> None:
 
     def go(work: Path) -> dict[str, dict]:
         with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-            futures = {name: pool.submit(run_one, name, [str(a) for a in sim_args], work) for name, sim_args in jobs}
+            futures = {name: pool.submit(run_one, name, [str(a) for a in sim_args], work, args.set) for name, sim_args in jobs}
             return {name: f.result() for name, f in futures.items()}
 
     if args.work is not None:

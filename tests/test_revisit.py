@@ -56,6 +56,35 @@ def test_a_revisit_joins_the_finished_track_of_its_surface(room, tmp_path):
     assert set(frags) == {1} and frags[1].first_frame_index == 0 and frags[1].last_frame_index >= 20
 
 
+def test_a_glimpse_before_the_first_long_track_starts_the_timeline(room, tmp_path):
+    step = _step(tmp_path)
+    _feed(step, room, 1, 1, range(0, 5))  # the table, glimpsed: too short to be a fragment of its own
+    step._retire(1)
+    _feed(step, room, 2, 3, range(0, 4))  # the box on it, glimpsed too, never seen again
+    step._retire(2)
+    _feed(step, room, 7, 1, range(5, 20))  # the table, properly, in a track of its own
+    step._retire(7)
+    assert step.resolve_track(7) == 1 and step.resolve_track(2) == 2
+    frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track)
+    assert [f.track_id for f in frags] == [1]  # the box's glimpse alone is still no fragment
+    assert frags[0].first_frame_index == 0 and frags[0].last_frame_index >= 18
+    # two glimpses of one surface do not make an object between them
+    step = _step(tmp_path / "c")
+    _feed(step, room, 1, 1, range(0, 4))
+    step._retire(1)
+    _feed(step, room, 3, 1, range(4, 8))
+    step._retire(3)
+    assert step.resolve_track(3) == 3 and step.lifter.finalize(step.cfg.tracker.min_obs_per_track) == []
+    # without the glimpse's surface the late track stays alone
+    step = _step(tmp_path / "b")
+    _feed(step, room, 2, 3, range(0, 4))
+    step._retire(2)
+    _feed(step, room, 7, 1, range(5, 20))
+    step._retire(7)
+    frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track)
+    assert [(f.track_id, f.first_frame_index) for f in frags] == [(7, 5)]
+
+
 def test_another_object_or_colour_or_class_stays_apart(room, tmp_path):
     step = _step(tmp_path)
     _feed(step, room, 1, 1, range(0, 12))  # the table

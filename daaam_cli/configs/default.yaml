@@ -283,10 +283,15 @@ map:
     # Join a retired track to the finished track on the same surface (a revisit) instead of leaving a
     # second fragment of it.
     enabled: true
-    # A retired track with fewer observations is left as it is (a track needs
-    # tracker.min_obs_per_track observations, 8, to become a fragment of its own; a shorter glimpse
-    # that joins still counts on the object's timeline).
+    # A retired track with fewer observations is left as it is. A track needs
+    # tracker.min_obs_per_track observations (8) to become a fragment of its own; a shorter glimpse is
+    # still indexed, and joins the finished track of its surface or is taken in by a later one, so it
+    # counts on the object's timeline.
     min_obs: 3
+    # Two glimpses of one surface may join, and make an object once they have min_obs_per_track
+    # observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, retrieval top-5 65.2 → 70.7
+    # %, colour 92.1 → 94.0 %, precision 64.6 → 60.9 % (more parts of objects kept apart).
+    join_glimpses: false
     # Points closer than this to the other track's points coincide, metres.
     distance_m: 0.04
     # At least this share of the smaller track's points coincide with the larger's ...

@@ -143,6 +143,7 @@ class MapStep:
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0, "seeded": 0}
         self.revisits = RevisitIndex(self.cfg.revisit)  # finished tracks a retiring one may be a revisit of
         self.revisit_joins = 0
+        self._glimpses: set[int] = set()  # indexed tracks too short to be fragments on their own
         self._tally = ClassTally()  # the detector's votes by track id, for the revisit test
         self._members: dict[int, list[int]] = {}  # track id → the tracks folded into it (and itself)
         self._last_dets: Any = None
@@ -276,13 +277,26 @@ class MapStep:
             return
         pts, rgb = lift.cloud(track_id)
         mine = self._class_weights(track_id)
-        into = self.revisits.match(pts, rgb, conflicts=lambda other: classes_conflict(
-            mine, self._class_weights(other), _CLASS_PARAMS)) if len(self.revisits) else None
+        glimpse = n_obs < self.cfg.tracker.min_obs_per_track
+
+        def conflicts(other: int, glimpses_too: bool = False) -> bool:
+            return (not glimpses_too and other in self._glimpses) or classes_conflict(
+                mine, self._class_weights(other), _CLASS_PARAMS)
+
+        # the finished object of its surface first; failing that, a track that is not a glimpse takes in
+        # a glimpse of its surface (two glimpses together make an object only with revisit.join_glimpses)
+        into = self.revisits.match(pts, rgb, conflicts=conflicts) if len(self.revisits) else None
+        if into is None and (not glimpse or rc.join_glimpses) and self._glimpses:
+            into = self.revisits.match(pts, rgb, conflicts=lambda other: conflicts(other, glimpses_too=True))
         if into is None:
             lift.close(track_id)
-            if n_obs >= self.cfg.tracker.min_obs_per_track:  # only real objects are revisited
-                self.revisits.put(track_id, pts, rgb)
+            # a glimpse (too short to be a fragment) is indexed too: a later track of its surface takes it
+            # in, so the object's timeline starts at its first sighting, not at its first long track
+            self.revisits.put(track_id, pts, rgb)
+            if glimpse:
+                self._glimpses.add(track_id)
             return
+        self._glimpses.discard(into)
         lift.merge_tracks(track_id, into)
         self._fold(track_id, into)
         self.revisit_joins += 1

@@ -13,6 +13,10 @@ surface tracked twice when, as for reconciliation's twins (``optimize.reconcile.
 - neither one moved (the dynamic test's displacement), and the detector's votes do not name
   different classes.
 
+Glimpses (tracks too short to become fragments on their own) are indexed as well: when the
+robot first sees an object for half a second at the edge of the view and properly only minutes
+later, the later track takes the glimpse in and the object's timeline starts at the glimpse.
+
 The retired track is then folded into the finished one: one fragment with the whole timeline,
 its voxels merged (a surface seen on every revisit is stored once, so the map's memory follows
 what is there, not how often it was seen). The batch stage and the realtime runner do this in
@@ -38,9 +42,13 @@ class RevisitConfig:
         "Join a retired track to the finished track on the same surface (a revisit) instead of leaving "
         "a second fragment of it."))
     min_obs: int = field(default=3, metadata=doc(
-        "A retired track with fewer observations is left as it is (a track needs tracker.min_obs_per_track "
-        "observations, 8, to become a fragment of its own; a shorter glimpse that joins still counts on the "
-        "object's timeline)."))
+        "A retired track with fewer observations is left as it is. A track needs tracker.min_obs_per_track "
+        "observations (8) to become a fragment of its own; a shorter glimpse is still indexed, and joins the "
+        "finished track of its surface or is taken in by a later one, so it counts on the object's timeline."))
+    join_glimpses: bool = field(default=False, metadata=doc(
+        "Two glimpses of one surface may join, and make an object once they have min_obs_per_track "
+        "observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, retrieval top-5 65.2 → 70.7 %, "
+        "colour 92.1 → 94.0 %, precision 64.6 → 60.9 % (more parts of objects kept apart)."))
     distance_m: float = field(default=0.04, metadata=doc(
         "Points closer than this to the other track's points coincide, metres."))
     min_overlap: float = field(default=0.6, metadata=doc(
@@ -120,7 +128,8 @@ class RevisitIndex:
             return None
         self._arrays()
         size = len(pts)
-        pts = pts[self._subsample(size)]
+        full = pts  # the finished tracks' points are looked up among all of these: a subsample of both
+        pts = pts[self._subsample(size)]  # sides would miss coincidences on a sparse side
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         side = max(float((hi - lo).max()), 1e-3)
         sides = np.clip(self._hi - self._lo, 1e-3, None).max(axis=1)
@@ -141,7 +150,7 @@ class RevisitIndex:
             if conflicts is not None and conflicts(tid):
                 continue
             if tree is None:
-                tree = cKDTree(pts)
+                tree = cKDTree(full)
             here = float(np.isfinite(cKDTree(e.points).query(pts, distance_upper_bound=c.distance_m)[0]).mean())
             there = float(np.isfinite(tree.query(e.points, distance_upper_bound=c.distance_m)[0]).mean())
             small, large = (here, there) if size <= e.size else (there, here)

@@ -63,11 +63,20 @@ def test_a_glimpse_before_the_first_long_track_starts_the_timeline(room, tmp_pat
     _feed(step, room, 2, 3, range(0, 4))  # the box on it, glimpsed too, never seen again
     step._retire(2)
     _feed(step, room, 7, 1, range(5, 20))  # the table, properly, in a track of its own
+    own = step.lifter.cloud(7)[0]
     step._retire(7)
-    assert step.resolve_track(7) == 1 and step.resolve_track(2) == 2
+    assert step.resolve_track(7) == 1 and step.resolve_track(2) == 2 and step.glimpses_taken_in == 1
     frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track)
     assert [f.track_id for f in frags] == [1]  # the box's glimpse alone is still no fragment
     assert frags[0].first_frame_index == 0 and frags[0].last_frame_index >= 18
+    assert frags[0].num_obs == 5 + 15 and len(frags[0].points_xyz) == min(len(own), step.cfg.lift.max_points_per_fragment)
+    # a glimpse seen alongside the long track (a segment's leak, not a sighting) is not taken in
+    step = _step(tmp_path / "d")
+    _feed(step, room, 1, 1, range(8, 12))
+    step._retire(1)
+    _feed(step, room, 7, 1, range(5, 20))
+    step._retire(7)
+    assert step.resolve_track(7) == 7 and step.glimpses_taken_in == 0
     # two glimpses of one surface do not make an object between them
     step = _step(tmp_path / "c")
     _feed(step, room, 1, 1, range(0, 4))

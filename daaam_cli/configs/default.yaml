@@ -306,6 +306,8 @@ map:
     max_growth: 1.5
     # Points kept per finished track for the test (evenly subsampled).
     sample_points: 3000
+    # Points kept per glimpse (a half-hour run indexes thousands of them).
+    glimpse_sample_points: 400
   # Background TSDF.
   background:
     # TSDF voxel size, metres.

@@ -263,6 +263,11 @@ class FragmentAccumulator:
         state = self._tracks.get(track_id)
         return 0 if state is None else len(state.frame_index)
 
+    def frame_span(self, track_id: int) -> tuple[int, int] | None:
+        """(first, last) frame index the track was observed in; None for an unknown or empty track."""
+        state = self._tracks.get(track_id)
+        return None if state is None or not state.frame_index else (state.frame_index[0], state.frame_index[-1])
+
     def add(self, frame_index: int, stamp_ns: int, track_id: int, mask: np.ndarray, frame: RGBDFrame,
             bbox_xyxy: tuple[int, int, int, int] | None = None) -> Observation:
         """Lift one mask of ``frame`` for ``track_id``.
@@ -425,6 +430,16 @@ class FragmentAccumulator:
             chunks.append(src.store)
         dst.store = _merge_chunks(chunks) if chunks else None
         self._compact(dst)
+
+    def forget_points(self, track_id: int) -> None:
+        """Drop a track's voxels, keeping its observations (a glimpse taken in by a later track
+        adds to that track's timeline, not to its surface: a glimpse's edges are often a leak)."""
+        state = self._tracks.get(track_id)
+        if state is None:
+            return
+        if state.spilled is not None:
+            state.spilled.unlink(missing_ok=True)
+        state.store, state.pending, state.pending_size, state.spilled = None, [], 0, None
 
     def close(self, track_id: int) -> None:
         """A track that gets no more observations (its tracker retired it): merge its voxel chunks

@@ -75,6 +75,7 @@ class MapResult:
     guide_counts: dict[str, int] = field(default_factory=dict)
     absent_since_ns: dict[int, int] = field(default_factory=dict)  # fragment id → its place first seen empty
     revisit_joins: int = 0  # retired tracks folded into the finished track of their surface
+    glimpses_taken_in: int = 0  # of those, joins that took in an earlier glimpse of the surface
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
@@ -95,6 +96,11 @@ def drop_floor_fragments(fragments: list[Fragment], places: PlacesResult,
                 continue
         kept.append(f)
     return kept, len(fragments) - len(kept)
+
+
+def _apart(a: tuple[int, int] | None, b: tuple[int, int] | None) -> bool:
+    """Whether two (first, last) frame spans do not overlap."""
+    return a is not None and b is not None and (a[1] < b[0] or b[1] < a[0])
 
 
 @dataclass
@@ -142,7 +148,7 @@ class MapStep:
         self.box_groups: list[tuple[int, int, list[int]]] = []  # by track id
         self.guide_counts = {"frames": 0, "split": 0, "carved": 0, "seeded": 0}
         self.revisits = RevisitIndex(self.cfg.revisit)  # finished tracks a retiring one may be a revisit of
-        self.revisit_joins = 0
+        self.revisit_joins = self.glimpses_taken_in = 0
         self._glimpses: set[int] = set()  # indexed tracks too short to be fragments on their own
         self._tally = ClassTally()  # the detector's votes by track id, for the revisit test
         self._members: dict[int, list[int]] = {}  # track id → the tracks folded into it (and itself)
@@ -279,12 +285,19 @@ class MapStep:
         mine = self._class_weights(track_id)
         glimpse = n_obs < self.cfg.tracker.min_obs_per_track
 
+        span = lift.frame_span(track_id)
+        side = float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
+
         def conflicts(other: int, glimpses_too: bool = False) -> bool:
-            return (not glimpses_too and other in self._glimpses) or classes_conflict(
-                mine, self._class_weights(other), _CLASS_PARAMS)
+            if other in self._glimpses and (not glimpses_too or not _apart(span, lift.frame_span(other))
+                                            or self.revisits.largest_side(other) > side):
+                return True  # a glimpse larger than the track saw more than this part of it
+            return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
 
         # the finished object of its surface first; failing that, a track that is not a glimpse takes in
-        # a glimpse of its surface (two glimpses together make an object only with revisit.join_glimpses)
+        # a glimpse of its surface seen at other times (one seen alongside it is a leak of a segment, not
+        # a sighting) and no larger than itself; two glimpses together make an object only with
+        # revisit.join_glimpses
         into = self.revisits.match(pts, rgb, conflicts=conflicts) if len(self.revisits) else None
         if into is None and (not glimpse or rc.join_glimpses) and self._glimpses:
             into = self.revisits.match(pts, rgb, conflicts=lambda other: conflicts(other, glimpses_too=True))
@@ -292,18 +305,24 @@ class MapStep:
             lift.close(track_id)
             # a glimpse (too short to be a fragment) is indexed too: a later track of its surface takes it
             # in, so the object's timeline starts at its first sighting, not at its first long track
-            self.revisits.put(track_id, pts, rgb)
+            self.revisits.put(track_id, pts, rgb, glimpse=glimpse)
             if glimpse:
                 self._glimpses.add(track_id)
             return
-        self._glimpses.discard(into)
+        took_glimpse = into in self._glimpses and not glimpse
+        if took_glimpse:
+            lift.forget_points(into)  # the track's own surface; the glimpse adds its observations
         lift.merge_tracks(track_id, into)
         self._fold(track_id, into)
         self.revisit_joins += 1
+        if into in self._glimpses and lift.num_observations(into) >= self.cfg.tracker.min_obs_per_track:
+            self._glimpses.discard(into)
+            self.glimpses_taken_in += 1
         if lift.displacement_m(into) > self.cfg.lift.dynamic_threshold_m:  # together they travel: not a revisit
             self.revisits.remove(into)
+            self._glimpses.discard(into)
         else:
-            self.revisits.put(into, *lift.cloud(into))
+            self.revisits.put(into, *lift.cloud(into), glimpse=into in self._glimpses)
         lift.close(into)
 
     def resolve_track(self, track_id: int) -> int:
@@ -342,6 +361,7 @@ class MapStep:
                            self.frames_without_depth)
         result.floor_fragments_dropped = dropped
         result.revisit_joins = self.revisit_joins
+        result.glimpses_taken_in = self.glimpses_taken_in
 
         def fragment_of(track_id: int) -> int:
             return track_to_fragment.get(self.resolve_track(track_id), -1)

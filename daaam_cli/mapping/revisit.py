@@ -63,6 +63,8 @@ class RevisitConfig:
         "The box of both together stays within this times the smaller one's largest side."))
     sample_points: int = field(default=3000, metadata=doc(
         "Points kept per finished track for the test (evenly subsampled)."))
+    glimpse_sample_points: int = field(default=400, metadata=doc(
+        "Points kept per glimpse (a half-hour run indexes thousands of them)."))
 
 
 @dataclass
@@ -89,23 +91,28 @@ class RevisitIndex:
     def __len__(self) -> int:
         return len(self._entries)
 
-    def put(self, track_id: int, points_xyz: np.ndarray, points_rgb: np.ndarray) -> None:
-        """Index (or re-index, after a join) a finished track's points."""
+    def put(self, track_id: int, points_xyz: np.ndarray, points_rgb: np.ndarray, glimpse: bool = False) -> None:
+        """Index (or re-index, after a join) a finished track's points; a ``glimpse`` keeps fewer."""
         pts = np.asarray(points_xyz, dtype=np.float64)
         if len(pts) == 0:
             self.remove(track_id)
             return
-        keep = self._subsample(len(pts))
+        keep = self._subsample(len(pts), self.cfg.glimpse_sample_points if glimpse else None)
         self._entries[int(track_id)] = _Entry(pts[keep], pts.min(axis=0), pts.max(axis=0),
                                               mean_chromaticity(np.asarray(points_rgb)[keep]), len(pts))
         self._stale = True
+
+    def largest_side(self, track_id: int) -> float:
+        """The largest side of an indexed track's box, metres (0 for one not indexed)."""
+        e = self._entries.get(int(track_id))
+        return 0.0 if e is None else float((e.hi - e.lo).max())
 
     def remove(self, track_id: int) -> None:
         if self._entries.pop(int(track_id), None) is not None:
             self._stale = True
 
-    def _subsample(self, n: int) -> np.ndarray:
-        m = max(1, self.cfg.sample_points)
+    def _subsample(self, n: int, points: int | None = None) -> np.ndarray:
+        m = max(1, self.cfg.sample_points if points is None else points)
         return np.arange(n) if n <= m else np.linspace(0, n - 1, m).astype(np.int64)
 
     def _arrays(self) -> None:
@@ -151,7 +158,9 @@ class RevisitIndex:
                 continue
             if tree is None:
                 tree = cKDTree(full)
-            here = float(np.isfinite(cKDTree(e.points).query(pts, distance_upper_bound=c.distance_m)[0]).mean())
+            # a subsampled entry's points lie farther apart: widen the reach by its thinning (surface density)
+            reach = c.distance_m * max(1.0, float(np.sqrt(e.size / len(e.points))))
+            here = float(np.isfinite(cKDTree(e.points).query(pts, distance_upper_bound=reach)[0]).mean())
             there = float(np.isfinite(tree.query(e.points, distance_upper_bound=c.distance_m)[0]).mean())
             small, large = (here, there) if size <= e.size else (there, here)
             if small >= c.min_overlap and large >= c.min_overlap_larger and (best is None or small > best[0]):

@@ -136,6 +136,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "tracks": len({r.track_id for r in rows}),
         "fragments": len(frags),
         "revisit_joins": result.revisit_joins,
+        "glimpses_taken_in": result.glimpses_taken_in,
         "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),
         "dynamic_rejected": sum(f.motion_votes is not None and not f.is_dynamic for f in frags),
         "floor_fragments_dropped": result.floor_fragments_dropped,

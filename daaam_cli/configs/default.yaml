@@ -287,7 +287,7 @@ map:
     # tracker.min_obs_per_track observations (8) to become a fragment of its own; a shorter glimpse is
     # still indexed, and joins the finished track of its surface or is taken in by a later one, so it
     # counts on the object's timeline.
-    min_obs: 3
+    min_obs: 2
     # Two glimpses of one surface may join, and make an object once they have min_obs_per_track
     # observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, retrieval top-5 65.2 → 70.7
     # %, colour 92.1 → 94.0 %, precision 64.6 → 60.9 % (more parts of objects kept apart).

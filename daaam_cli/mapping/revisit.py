@@ -41,7 +41,7 @@ class RevisitConfig:
     enabled: bool = field(default=True, metadata=doc(
         "Join a retired track to the finished track on the same surface (a revisit) instead of leaving "
         "a second fragment of it."))
-    min_obs: int = field(default=3, metadata=doc(
+    min_obs: int = field(default=2, metadata=doc(
         "A retired track with fewer observations is left as it is. A track needs tracker.min_obs_per_track "
         "observations (8) to become a fragment of its own; a shorter glimpse is still indexed, and joins the "
         "finished track of its surface or is taken in by a later one, so it counts on the object's timeline."))

@@ -81,9 +81,17 @@ def test_a_glimpse_before_the_first_long_track_starts_the_timeline(room, tmp_pat
     step = _step(tmp_path / "c")
     _feed(step, room, 1, 1, range(0, 4))
     step._retire(1)
-    _feed(step, room, 3, 1, range(4, 8))
+    _feed(step, room, 3, 1, range(1, 5))
     step._retire(3)
     assert step.resolve_track(3) == 3 and step.lifter.finalize(step.cfg.tracker.min_obs_per_track) == []
+    # ... unless revisit.join_glimpses says they may (two tracks of one surface, seen together)
+    step = _step(tmp_path / "e", join_glimpses=True)
+    _feed(step, room, 1, 1, range(0, 4))
+    step._retire(1)
+    _feed(step, room, 3, 1, range(1, 5))
+    step._retire(3)
+    assert step.resolve_track(3) == 1 and step.glimpses_taken_in == 1
+    assert [f.num_obs for f in step.lifter.finalize(step.cfg.tracker.min_obs_per_track)] == [8]
     # without the glimpse's surface the late track stays alone
     step = _step(tmp_path / "b")
     _feed(step, room, 2, 3, range(0, 4))

@@ -288,9 +288,10 @@ map:
     # still indexed, and joins the finished track of its surface or is taken in by a later one, so it
     # counts on the object's timeline.
     min_obs: 2
-    # Two glimpses of one surface may join, and make an object once they have min_obs_per_track
-    # observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, retrieval top-5 65.2 → 70.7
-    # %, colour 92.1 → 94.0 %, precision 64.6 → 60.9 % (more parts of objects kept apart).
+    # Two glimpses of one surface may join (seen together or not), and make an object once they have
+    # tracker.min_obs_per_track observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %,
+    # retrieval top-5 65.2 → 70.7 %, colour 92.1 → 94.0 %, precision 64.1 → 60.4 % (parts of objects
+    # seen in short pieces are kept as objects of their own).
     join_glimpses: false
     # Points closer than this to the other track's points coincide, metres.
     distance_m: 0.04

@@ -289,8 +289,8 @@ class MapStep:
         side = float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
 
         def conflicts(other: int, glimpses_too: bool = False) -> bool:
-            if other in self._glimpses and (not glimpses_too or not _apart(span, lift.frame_span(other))
-                                            or self.revisits.largest_side(other) > side):
+            if other in self._glimpses and (not glimpses_too or (not glimpse and (
+                    not _apart(span, lift.frame_span(other)) or self.revisits.largest_side(other) > side))):
                 return True  # a glimpse larger than the track saw more than this part of it
             return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
 

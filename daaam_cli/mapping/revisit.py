@@ -46,9 +46,10 @@ class RevisitConfig:
         "observations (8) to become a fragment of its own; a shorter glimpse is still indexed, and joins the "
         "finished track of its surface or is taken in by a later one, so it counts on the object's timeline."))
     join_glimpses: bool = field(default=False, metadata=doc(
-        "Two glimpses of one surface may join, and make an object once they have min_obs_per_track "
-        "observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, retrieval top-5 65.2 → 70.7 %, "
-        "colour 92.1 → 94.0 %, precision 64.6 → 60.9 % (more parts of objects kept apart)."))
+        "Two glimpses of one surface may join (seen together or not), and make an object once they have "
+        "tracker.min_obs_per_track observations together. Sim small, seeds 1-3: recall 89.6 → 95.3 %, "
+        "retrieval top-5 65.2 → 70.7 %, colour 92.1 → 94.0 %, precision 64.1 → 60.4 % (parts of objects "
+        "seen in short pieces are kept as objects of their own)."))
     distance_m: float = field(default=0.04, metadata=doc(
         "Points closer than this to the other track's points coincide, metres."))
     min_overlap: float = field(default=0.6, metadata=doc(

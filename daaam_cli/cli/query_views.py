@@ -175,10 +175,8 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
         share = "-" if lt["duplicated_share"] is None else f"{100 * lt['duplicated_share']:.1f} %"
         nodes = "-" if lt["nodes_per_found_object"] is None else f"{lt['nodes_per_found_object']:.2f}"
         def pair(key: str, pct: bool = False) -> str:
-            a, b = lt.get(f"{key}_assigned"), lt.get(f"ground_truth_{key}")
-            show = (lambda v: "-" if v is None else f"{100 * v:.1f} %") if pct else \
-                (lambda v: "-" if v is None else f"{v:.2f}")
-            return f"{show(a)} / {show(b)}"
+            shown = [lt.get(f"{key}_assigned"), lt.get(f"ground_truth_{key}")]
+            return " / ".join("-" if v is None else f"{100 * v:.1f} %" if pct else f"{v:.2f}" for v in shown)
         rows += [
             ("static objects: found / with duplicates", f"{lt['found']} of {lt['static_objects']} / {share}"),
             ("graph nodes per found static object", nodes),

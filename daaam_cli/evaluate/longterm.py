@@ -84,6 +84,11 @@ def present_at(o: ObjectNode, xyz: np.ndarray, t_s: float, radius_m: float) -> b
                for p in o.placements)
 
 
+def _distances(positions: Sequence[np.ndarray], xyz: np.ndarray) -> np.ndarray:
+    """For each (N, 3) set of positions, its distance to ``xyz`` (the nearest of its points)."""
+    return np.array([float(np.linalg.norm(p - xyz, axis=1).min()) for p in positions]) if positions else np.zeros(0)
+
+
 def _nearest(positions: Sequence[np.ndarray], places: Sequence[np.ndarray]) -> list[int]:
     """For each graph object (its positions), the index of the nearest of ``places`` (each a
     ground-truth object's placements); -1 when there are none."""
@@ -113,16 +118,17 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
             else min_reach_m
 
     considered = [g for g in gt_objects if g.visible_s >= min_visible_s and len(g.placements_xyz)]
-    static = [g for g in considered if not len(g.trajectory) and len(g.placements_xyz) == 1]
-    owner = _nearest(positions, [g.placements_xyz for g in considered])
-    considered_index = {id(g): k for k, g in enumerate(considered)}
-    rows, counts, assigned_counts, first_err, last_err = [], [], [], [], []
-    for g in static:
+    truth = [g.placements_xyz for g in considered]  # a perfect memory: one node per object, at its placements
+    owner = _nearest(positions, truth)
+    static = [(gi, g) for gi, g in enumerate(considered) if not len(g.trajectory) and len(g.placements_xyz) == 1]
+    rows, counts, assigned_counts, floor, first_err, last_err = [], [], [], [], [], []
+    for gi, g in static:
         xyz = g.placements_xyz[0]
         reach = reach_of(g)
-        dist = np.array([float(np.linalg.norm(p - xyz, axis=1).min()) for p in positions]) if objects else np.zeros(0)
+        dist = _distances(positions, xyz)
         near = np.flatnonzero(dist <= reach)
-        mine = [k for k in near if owner[k] == considered_index[id(g)]]
+        mine = [k for k in near if owner[k] == gi]
+        floor.append(int(np.count_nonzero(_distances(truth, xyz) <= reach)))
         row: dict[str, Any] = {"gt_id": g.id, "class": g.cls, "nodes": int(near.size), "nodes_assigned": len(mine),
                                "graph_ids": sorted(objects[k].id for k in near)}
         if mine:
@@ -162,9 +168,6 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
 
     found = len(counts)
     duplicated = sum(1 for c in counts if c >= 2)
-    # the same count over a perfect memory: one node per considered object, at its placements
-    floor = [int(sum(1 for h in considered if np.linalg.norm(h.placements_xyz - g.placements_xyz[0], axis=1).min()
-                     <= reach_of(g))) for g in static]
     return {
         "static_objects": len(static), "found": found, "duplicated": duplicated,
         "duplicated_share": duplicated / found if found else None,

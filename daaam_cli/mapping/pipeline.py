@@ -285,22 +285,24 @@ class MapStep:
         mine = self._class_weights(track_id)
         glimpse = n_obs < self.cfg.tracker.min_obs_per_track
 
-        span = lift.frame_span(track_id)
-        side = float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
-
-        def conflicts(other: int, glimpses_too: bool = False) -> bool:
-            if other in self._glimpses and (not glimpses_too or (not glimpse and (
-                    not _apart(span, lift.frame_span(other)) or self.revisits.largest_side(other) > side))):
-                return True  # a glimpse larger than the track saw more than this part of it
-            return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
+        def conflicts(other: int) -> bool:
+            return other in self._glimpses or classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
 
         # the finished object of its surface first; failing that, a track that is not a glimpse takes in
         # a glimpse of its surface seen at other times (one seen alongside it is a leak of a segment, not
-        # a sighting) and no larger than itself; two glimpses together make an object only with
-        # revisit.join_glimpses
+        # a sighting) and no larger than itself (a larger one saw more than this part of it); two glimpses
+        # together make an object only with revisit.join_glimpses
         into = self.revisits.match(pts, rgb, conflicts=conflicts) if len(self.revisits) else None
         if into is None and (not glimpse or rc.join_glimpses) and self._glimpses:
-            into = self.revisits.match(pts, rgb, conflicts=lambda other: conflicts(other, glimpses_too=True))
+            span, side = lift.frame_span(track_id), float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
+
+            def unfit(other: int) -> bool:
+                if other in self._glimpses and not glimpse and (
+                        not _apart(span, lift.frame_span(other)) or self.revisits.largest_side(other) > side):
+                    return True
+                return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
+
+            into = self.revisits.match(pts, rgb, conflicts=unfit)
         if into is None:
             lift.close(track_id)
             # a glimpse (too short to be a fragment) is indexed too: a later track of its surface takes it

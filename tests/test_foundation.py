@@ -226,6 +226,20 @@ def test_failures_are_logged_with_traceback_in_the_run_log(daaam, tmp_path):
                 root.removeHandler(h)
 
 
+def test_run_log_keeps_daaam_debug_but_not_other_libraries_debug(tmp_path):
+    import logging
+
+    from daaam_cli.cli.options import _RunLogHandler
+
+    handler = _RunLogHandler(tmp_path)
+    for name, level, text in [("daaam_cli.mapping", logging.DEBUG, "ours"),
+                              ("matplotlib.font_manager", logging.DEBUG, "findfont"),
+                              ("matplotlib", logging.INFO, "theirs at info")]:
+        handler.handle(logging.getLogger(name).makeRecord(name, level, __file__, 0, text, (), None))
+    log = (tmp_path / "run.log").read_text()
+    assert "ours" in log and "theirs at info" in log and "findfont" not in log
+
+
 @pytest.mark.parametrize("raised, expected", [
     (OSError(28, "No space left on device", "/data/run/map/fragments.parquet"),
      "no space left on the device ('/data/run/map/fragments.parquet')"),

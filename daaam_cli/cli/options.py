@@ -45,12 +45,16 @@ COMMAND_LINE: list[str] = []  # the arguments of the running command (set by cli
 
 
 class _RunLogHandler(logging.Handler):
-    """Appends DEBUG-level records to RUN/run.log once the run directory exists."""
+    """Appends records to RUN/run.log once the run directory exists: daaam's own from DEBUG up,
+    other libraries' from INFO up (matplotlib alone logs hundreds of font-matching lines)."""
 
     def __init__(self, run: Path):
         super().__init__(logging.DEBUG)
         self.path = run / "run.log"
         self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return (record.levelno >= logging.INFO or record.name.startswith("daaam")) and super().filter(record)
 
     def emit(self, record: logging.LogRecord) -> None:
         if not self.path.parent.is_dir():

@@ -226,17 +226,21 @@ def test_failures_are_logged_with_traceback_in_the_run_log(daaam, tmp_path):
                 root.removeHandler(h)
 
 
-def test_run_log_keeps_daaam_debug_but_not_other_libraries_debug(tmp_path):
+def test_run_log_keeps_daaam_debug_not_other_libraries_debug_and_the_command_of_a_new_run(tmp_path):
     import logging
 
     from daaam_cli.cli.options import _RunLogHandler
 
-    handler = _RunLogHandler(tmp_path)
+    run = tmp_path / "new-run"  # made by the command after it started logging
+    handler = _RunLogHandler(run)
+    handler.handle(logging.getLogger("daaam").makeRecord("daaam", logging.INFO, __file__, 0, "daaam run x", (), None))
+    run.mkdir()
     for name, level, text in [("daaam_cli.mapping", logging.DEBUG, "ours"),
                               ("matplotlib.font_manager", logging.DEBUG, "findfont"),
                               ("matplotlib", logging.INFO, "theirs at info")]:
         handler.handle(logging.getLogger(name).makeRecord(name, level, __file__, 0, text, (), None))
-    log = (tmp_path / "run.log").read_text()
+    log = (run / "run.log").read_text()
+    assert log.index("daaam run x") < log.index("ours")
     assert "ours" in log and "theirs at info" in log and "findfont" not in log
 
 

@@ -45,23 +45,32 @@ COMMAND_LINE: list[str] = []  # the arguments of the running command (set by cli
 
 
 class _RunLogHandler(logging.Handler):
-    """Appends records to RUN/run.log once the run directory exists: daaam's own from DEBUG up,
-    other libraries' from INFO up (matplotlib alone logs hundreds of font-matching lines)."""
+    """Appends records to RUN/run.log: daaam's own from DEBUG up, other libraries' from INFO up
+    (matplotlib alone logs hundreds of font-matching lines). Records from before the run
+    directory exists (the command line of a run into a new folder) wait for it, the first
+    ``_EARLY`` of them."""
+
+    _EARLY = 200
 
     def __init__(self, run: Path):
         super().__init__(logging.DEBUG)
         self.path = run / "run.log"
         self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        self._waiting: list[str] = []
 
     def filter(self, record: logging.LogRecord) -> bool:
         return (record.levelno >= logging.INFO or record.name.startswith("daaam")) and super().filter(record)
 
     def emit(self, record: logging.LogRecord) -> None:
+        line = self.format(record) + "\n"
         if not self.path.parent.is_dir():
+            if len(self._waiting) < self._EARLY:
+                self._waiting.append(line)
             return
         try:
             with self.path.open("a", encoding="utf-8") as fh:
-                fh.write(self.format(record) + "\n")
+                fh.write("".join(self._waiting) + line)
+            self._waiting.clear()
         except OSError:
             pass
 

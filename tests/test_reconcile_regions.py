@@ -136,6 +136,22 @@ def test_part_of_keeps_chairs_side_by_side_and_mug_on_table_apart():
     assert len(out) == 2
 
 
+def test_part_of_joins_a_clean_track_to_its_leaky_twin_whatever_the_leak_s_colour():
+    # A red mug tracked twice in the same frames: once cleanly, once with a corner of the blue
+    # box beside it (a third of that track's points). The leak moves the leaky track's mean
+    # colour far from red, but the leaky track lies mostly on the clean one: one mug.
+    mug = _box_points([0.0, 0.0, 0.75], [0.09, 0.09, 0.85])
+    corner = _box_points([0.09, 0.0, 0.75], [0.14, 0.09, 0.85])
+    clean = _pfrag(0, mug, range(5), [1, 0, 0], [200, 30, 30])
+    leaky = _pfrag(1, np.vstack([mug, corner]), range(5), [1, 0, 0], [200, 30, 30])
+    leaky.points_rgb[len(mug):] = [30, 60, 200]
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    assert len(reconcile([clean, leaky], ReconcileParams(twin_min_overlap=0.0))) == 1  # part-of alone
+    # Without that exception (0) the colours must agree overall, and they do not.
+    assert len(reconcile([clean, leaky], ReconcileParams(part_duplicate_min_share=0.0, twin_min_overlap=0.0))) == 2
+
+
 def test_part_of_needs_points_and_skips_dynamic():
     table = _box_points([0, 0, 0.72], [1.0, 0.6, 0.75])
     top = _box_points([0.1, 0.1, 0.72], [0.9, 0.5, 0.75])

@@ -681,8 +681,13 @@ optimize:
     part_min_box_inside: 0.5
     # Part-of merge: the larger box is widened by this on every side for that test, metres.
     part_box_margin_m: 0.03
-    # Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b)).
+    # Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b)) ...
     part_max_chroma_diff: 0.03
+    # ... unless at least this share of the larger fragment's points lie on the smaller one: then the
+    # larger is a second track of the smaller that leaked onto a neighbour (a mug's track that took in
+    # a corner of the box beside it), and the neighbour's colour is in its mean (0: colours always
+    # agree).
+    part_duplicate_min_share: 0.5
     # Part-of merge: minimum feature cosine.
     part_min_cosine: 0.8
     # Support merge: a slender fragment standing on the floor whose top is attached to the underside

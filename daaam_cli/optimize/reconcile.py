@@ -13,9 +13,11 @@ Before that, *part-of* merges join fragments even when they were seen together: 
 fragment whose points lie almost all (``part_min_attached_fraction``) within
 ``part_attach_distance_m`` of the points of a larger fragment (more points), whose box lies
 inside the larger one's box (``part_min_box_inside``, with ``part_box_margin_m``), whose mean
-colour agrees in chromaticity (``part_max_chroma_diff``) and whose feature agrees (cosine ≥
-``part_min_cosine``) is a piece or a duplicate track of that fragment's surface — a table leg
-inside a whole-table fragment, a chair slat, the same shelf tracked twice. Each fragment joins
+colour agrees in chromaticity (``part_max_chroma_diff``; not needed when the larger lies mostly
+on the smaller, ``part_duplicate_min_share``: a second track of it that leaked onto a neighbour)
+and whose feature agrees (cosine ≥ ``part_min_cosine``) is a piece or a duplicate track of that
+fragment's surface — a table leg inside a whole-table fragment, a chair slat, the same shelf
+tracked twice, a mug's clean track inside its leaky one. Each fragment joins
 at most its best such parent, so a part-of group is a tree whose every member lies on its
 parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
 its base near the top) stay apart. Part-of groups then enter the merging below as one
@@ -116,7 +118,12 @@ class ReconcileParams:
     part_box_margin_m: float = field(default=0.03, metadata=doc(
         "Part-of merge: the larger box is widened by this on every side for that test, metres."))
     part_max_chroma_diff: float = field(default=0.03, metadata=doc(
-        "Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b))."))
+        "Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b)) ..."))
+    part_duplicate_min_share: float = field(default=0.5, metadata=doc(
+        "... unless at least this share of the larger fragment's points lie on the smaller one: then the "
+        "larger is a second track of the smaller that leaked onto a neighbour (a mug's track that took in "
+        "a corner of the box beside it), and the neighbour's colour is in its mean (0: colours always "
+        "agree)."))
     part_min_cosine: float = field(default=0.8, metadata=doc("Part-of merge: minimum feature cosine."))
     support_merge: bool = field(default=True, metadata=doc(
         "Support merge: a slender fragment standing on the floor whose top is attached to the "
@@ -392,7 +399,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
     size = np.array([len(fragments[k].points_xyz) for k in usable])
-    candidates: dict[int, list[int]] = {}  # parent → the fragments it may be the parent of
+    candidates: dict[int, list[tuple[int, bool]]] = {}  # parent → (a possible part, whether their colours agree)
     for ia, a in enumerate(usable):
         fa = fragments[a]
         larger = (size > size[ia]) | ((size == size[ia]) & (np.arange(len(usable)) > ia))  # parents are larger
@@ -402,18 +409,19 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             if feature_cosine(fa, fb) < p.part_min_cosine or _class_conflict(fa, fb, cp):
                 continue
             ca, cb = chroma[a], chroma[b]
-            if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
-                continue
-            candidates.setdefault(b, []).append(a)
+            colours_agree = ca is None or cb is None or float(np.abs(ca - cb).max()) <= p.part_max_chroma_diff
+            if colours_agree or p.part_duplicate_min_share > 0:
+                candidates.setdefault(b, []).append((a, colours_agree))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
     best: dict[int, tuple[float, int]] = {}
     for b in sorted(candidates):
-        for a in candidates[b]:
+        for a, colours_agree in candidates[b]:
             floor = p.part_min_attached_fraction if a not in best else max(
                 p.part_min_attached_fraction, float(np.nextafter(best[a][0], np.inf)))
             attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)
-            if attached >= floor:
+            if attached >= floor and (colours_agree or sets.share_near(
+                    b, a, p.part_attach_distance_m, at_least=p.part_duplicate_min_share) >= p.part_duplicate_min_share):
                 best[a] = (attached, b)
         sets.forget_tree(b)
     return {a: b for a, (_, b) in sorted(best.items())}

@@ -1,9 +1,11 @@
-"""``daaam run`` with one map worker against the default (two on a two-core machine), in the same
-run, on the demo apartment and the 7-Scenes kitchen: wall time per stage, frames per second over
-all stages, the speed-up, and whether the artifacts are byte-identical. A third row, "one core",
-runs the default configuration pinned to one CPU (the process and its children: the map's
-workers come out as 1, and describe's threads and text-embedder child share that core), which
-is what the whole pipeline gets from the second core.
+"""``daaam run`` with one worker (``runtime.workers=1``: all the work in one thread of one process)
+against the default (two workers on a two-core machine), in the same run, on the demo apartment
+and the 7-Scenes kitchen: wall time per stage, frames per second over all stages, the speed-up,
+and whether the artifacts are byte-identical. Two more rows: "map 1 worker" (``map.workers=1``:
+the map in one process, but ingest's reader thread, the text embedder's process and describe's
+threads still overlap on the second core) and "one core", the default configuration pinned to
+one CPU (the process and its children: the workers come out as 1), which checks that one worker
+is what one core gives.
 
     .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N] [--ceiling]
 
@@ -55,12 +57,12 @@ def ceiling(recording: Path, work: Path) -> None:
     for k in range(2):
         run = work / "ceiling" / f"alone{k}"
         shutil.rmtree(run, ignore_errors=True)
-        daaam("run", recording, "--out", run, "--set", "map.workers=1")
+        daaam("run", recording, "--out", run, "--set", "runtime.workers=1")
         alone.append(stage_seconds(run)["all"])
         runs = [work / "ceiling" / f"pair{k}_{j}" for j in range(2)]
         for r in runs:
             shutil.rmtree(r, ignore_errors=True)
-        procs = [daaam("run", recording, "--out", r, "--set", "map.workers=1", wait=False) for r in runs]
+        procs = [daaam("run", recording, "--out", r, "--set", "runtime.workers=1", wait=False) for r in runs]
         if any(p.wait() != 0 for p in procs):
             raise SystemExit("a one-worker run of the pair failed")
         together.extend(stage_seconds(r)["all"] for r in runs)
@@ -93,7 +95,9 @@ def differing(a: Path, b: Path) -> list[str]:
     return [f for f in out if f not in VOLATILE]
 
 
-CONFIGS = (("1 worker", 1, False), ("default", 0, False), ("one core", 0, True))
+CONFIGS = (("1 worker", "runtime.workers=1", False), ("map 1 worker", "map.workers=1", False),
+           ("default", "runtime.workers=0", False), ("one core", "runtime.workers=0", True))
+COMPARED = ("1 worker", "map 1 worker", "one core")
 
 
 def bench(recording: Path, work: Path, repeat: int = 1) -> None:
@@ -104,11 +108,11 @@ def bench(recording: Path, work: Path, repeat: int = 1) -> None:
     tries: dict[str, list[tuple[dict[str, float], float]]] = {label: [] for label, _, _ in CONFIGS}
     folders = {}
     for k in range(max(1, repeat)):
-        for label, workers, one_core in CONFIGS:
-            run = work / f"workers_{workers}{'_one_core' if one_core else ''}" / f"try{k}"
+        for label, setting, one_core in CONFIGS:
+            run = work / label.replace(" ", "_") / f"try{k}"
             shutil.rmtree(run, ignore_errors=True)
             t0 = time.perf_counter()
-            daaam("run", recording, "--out", run, "--set", f"map.workers={workers}", one_core=one_core)
+            daaam("run", recording, "--out", run, "--set", setting, one_core=one_core)
             tries[label].append((stage_seconds(run), time.perf_counter() - t0))
             folders[label] = run
     runs = {label: (folders[label], {s: statistics.median(t[0][s] for t in ts) for s in STAGES},
@@ -116,24 +120,24 @@ def bench(recording: Path, work: Path, repeat: int = 1) -> None:
     n_frames = json.loads((runs["default"][0] / "run.json").read_text())["stages"]["ingest"]["result"]["frames"]
     print(f"\n{recording} ({n_frames} frames; every configuration runs every stage, ingest included; "
           f"median of {max(1, repeat)}, alternating)")
-    print(f"{'':>10} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8} {'wall':>7}")
+    print(f"{'':>12} | " + " ".join(f"{s:>9}" for s in STAGES) + f" | {'all stages':>10} {'frames/s':>8} {'wall':>7}")
     totals = {}
     for label, (_, seconds, wall) in runs.items():
         total = statistics.median(t[0]["all"] for t in tries[label])
         totals[label] = total
-        print(f"{label:>10} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
+        print(f"{label:>12} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
               + f" | {total:9.1f}s {n_frames / total:8.2f} {wall:6.1f}s")
     if repeat > 1:
-        for label in ("1 worker", "one core"):
+        for label in COMPARED:
             ratios = [a[0]["all"] / b[0]["all"] for a, b in zip(tries[label], tries["default"], strict=True)]
-            print(f"{'':>10}   all-stage speed-up of default against {label}, per try: "
+            print(f"{'':>12}   all-stage speed-up of default against {label}, per try: "
                   + ", ".join(f"{r:.2f}x" for r in ratios))
     default = runs["default"][1]
-    for label in ("1 worker", "one core"):
+    for label in COMPARED:
         one = runs[label][1]
-        print(f"{'speed-up':>10} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
+        print(f"{'speed-up':>12} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
               + f" | {totals[label] / totals['default']:9.2f}x  (default against {label})")
-    for label in ("1 worker", "one core"):
+    for label in COMPARED:
         diff = differing(runs[label][0], runs["default"][0])
         print(f"artifacts of {label} and default: "
               + ("byte-identical (timings and paths aside)" if not diff else f"DIFFER: {diff}"))

@@ -51,9 +51,13 @@ def run_pipeline(src: Path, out: Path, cfg: Any, force: bool = False,
     and a stage after a rerun one always reruns (its input fingerprint changed). With two map
     workers the map takes each frame as ingest writes it (:func:`_ingest_and_map`).
     """
+    from daaam_cli.core.workers import set_workers
+
     def report(name: str, event: str, outcome: StageOutcome | None = None) -> None:
         if on_stage:
             on_stage(name, event, outcome)
+
+    set_workers(cfg.runtime.workers)
 
     outcomes: dict[str, StageOutcome] = {}
     for name in STAGE_ORDER:

@@ -397,7 +397,7 @@ _VOLATILE = {"run.json", "run.log", "config.yaml", "ingest/summary.json", "map/s
 def test_a_run_killed_mid_stage_and_run_again_ends_with_the_same_graph(run_dir: Path, sim_dir: Path, tmp_path):
     """SIGKILL while map runs, again while describe runs; the third ``daaam run`` finishes the job.
     Every artifact is the one of the uninterrupted run, byte for byte (but for paths and
-    timings), and these runs map with one thread where that one used two."""
+    timings), and these runs do all their work with one worker where that one used two."""
     import signal
     import subprocess
     import sys
@@ -405,7 +405,7 @@ def test_a_run_killed_mid_stage_and_run_again_ends_with_the_same_graph(run_dir: 
 
     run = tmp_path / "killed"
     cmd = [sys.executable, "-m", "daaam_cli", "run", str(sim_dir / "recording.mcap"), "--out", str(run),
-           "--set", "map.workers=1"]
+           "--set", "runtime.workers=1"]
     for stage in ("map", "describe"):
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:

@@ -160,6 +160,23 @@ def test_dropped_frames_are_counted(daaam, scene, tmp_path: Path) -> None:  # no
     assert summary["dropped_no_pose"] == 3 and summary["dropped_no_pair"] == 0
 
 
+def test_one_worker_reads_without_the_reader_thread_and_writes_the_same_frames(daaam, scene, tmp_path: Path,  # noqa: ANN001
+                                                                             monkeypatch) -> None:
+    from daaam_cli.sources.rosbag import reader
+
+    bag = bf.write_bag(tmp_path / "rec.mcap", scene, bf.BagSpec(storage="mcap_file"))
+    rc, _, err = daaam("ingest", bag.path, "--out", tmp_path / "two")
+    assert rc == 0, err
+
+    def no_thread(*_a, **_k):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("one worker started the reader thread")
+
+    monkeypatch.setattr(reader, "_prefetched", no_thread)
+    rc, _, err = daaam("ingest", bag.path, "--out", tmp_path / "one", "--set", "runtime.workers=1")
+    assert rc == 0, err
+    assert (tmp_path / "one" / layout.FRAMES).read_bytes() == (tmp_path / "two" / layout.FRAMES).read_bytes()
+
+
 def test_max_frames_stops_the_reader_thread(daaam, scene, tmp_path: Path) -> None:  # noqa: ANN001
     import threading
 

@@ -38,7 +38,11 @@ class GlobalOptions:
                 import yaml
 
                 base = yaml.safe_load(saved.read_text()) or None
-        return load_config(self.config, self.set, base=base)
+        from daaam_cli.core.workers import set_workers
+
+        cfg = load_config(self.config, self.set, base=base)
+        set_workers(cfg.runtime.workers)
+        return cfg
 
 
 COMMAND_LINE: list[str] = []  # the arguments of the running command (set by cli.main.main)

@@ -5,6 +5,12 @@
 runtime:
   # Seed for any randomised algorithm.
   seed: 0
+  # Cores a run may use: 1 does all the work in one thread of one process (ingest reads and writes in
+  # turn, the text embedder loads where it embeds, describe reads and detects between windows, the map
+  # prepares each frame itself); 2 overlaps those on a second core (the same artifacts, byte for
+  # byte); 0 = one per core the process may use, at most 2. map.workers, when set, overrides it for
+  # the map.
+  workers: 0
 # Reading recordings.
 ingest:
   # Source format: auto, rosbag (ROS 1 .bag / ROS 2 bag folder or .db3/.mcap), mcap, tum, 7scenes,
@@ -487,9 +493,9 @@ map:
     vote_min_overlap: 0.2
   # Process every n-th ingested frame.
   frame_stride: 1
-  # Threads: 1 runs everything in one; 2 decodes, segments and detects the next frames in a second
-  # thread while the first tracks, lifts and integrates (the same artifacts, byte for byte); 0 = one
-  # per core the process may use, at most 2.
+  # Map workers: 1 prepares each frame in this process; 2 decodes, segments and detects the next
+  # frames in a second process while this one tracks, lifts and integrates (the same artifacts, byte
+  # for byte); 0 = as runtime.workers.
   workers: 0
   # Integrate every n-th processed frame into the background volume.
   integrate_stride: 1

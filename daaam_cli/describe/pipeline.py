@@ -179,7 +179,9 @@ class DescribeStep:
         a time. ``geometry``, when given, makes the fragments' 3D context (:meth:`set_geometry`)
         just before the first window is described, while the first frames load."""
         from collections import deque
-        from concurrent.futures import Future, ThreadPoolExecutor
+        from concurrent.futures import Future
+
+        from daaam_cli.core.workers import background_executor
 
         pending: deque[tuple[WindowProblem, FrameSelection, int, int, Future]] = deque()
 
@@ -191,8 +193,8 @@ class DescribeStep:
             problem, sel, start_ns, end_ns, loaded = pending.popleft()
             self.describe_window(problem, sel, start_ns, end_ns, loaded.result())
 
-        with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-read") as reading, \
-                ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-detect") as detecting:
+        with background_executor("daaam-describe-read") as reading, \
+                background_executor("daaam-describe-detect") as detecting:
             for problem, start_ns, end_ns in windows:
                 sel = self.select(problem)
                 frames = reading.submit(self.read, problem, sel)

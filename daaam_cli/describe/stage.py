@@ -99,11 +99,10 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     :func:`daaam_cli.models.embedder_process.text_embedder_ahead`). The places are described in
     a second thread while the descriptions are embedded.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     import pyarrow as pa
 
     from daaam_cli.core.classes import embedding_text
+    from daaam_cli.core.workers import background_executor
     from daaam_cli.describe.places import describe_places
     from daaam_cli.models.registry import make_describer
 
@@ -133,7 +132,7 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     texts = [d.text for d in descriptions]
     seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
     match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
-    with ThreadPoolExecutor(1, thread_name_prefix="daaam-describe-places") as pool:
+    with background_executor("daaam-describe-places") as pool:
         placing = pool.submit(places)
         t_emb0 = time.perf_counter()
         text_emb, feats, match_feats, record, n_unique, waited_s = _embed_descriptions(
@@ -234,9 +233,11 @@ def describe_fingerprint(cfg: Any, map_fingerprint: str | None) -> str:
 
 
 def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
+    from daaam_cli.core.workers import set_workers
     from daaam_cli.describe.pipeline import DescribeStep
     from daaam_cli.describe.windows import build_window, window_bounds
 
+    set_workers(cfg.runtime.workers)
     run = RunDir(run_path)
     map_record = run.require_stage("map")
     section_hash = config_hash(cfg.describe)

@@ -86,11 +86,13 @@ def run_ingest(src: Path, out: Path, cfg: Any, force: bool = False,
     are given (a map stage runs alongside); unlike ``on_frame`` it leaves the stage's semantics
     alone (skipped when up to date, poses estimated with loop closure).
     """
+    from daaam_cli.core.workers import set_workers
     from daaam_cli.sources.registry import open_source
 
     src = Path(src)
     if not src.exists():
         raise InputError(f"input '{src}' does not exist")
+    set_workers(cfg.runtime.workers)
     _pose_mode(cfg)  # a bad ingest.poses fails before anything is read
     run = RunDir(out)
     section_hash = config_hash(cfg.ingest)

@@ -13,7 +13,6 @@ the one-worker result, byte for byte.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import queue
 import threading
 import time
@@ -129,14 +128,11 @@ class FramePreparer:
 
 
 def map_workers(requested: int) -> int:
-    """Workers for the map step: ``requested``, or for 0 one per usable core, at most 2."""
-    if requested > 0:
-        return requested
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(2, cores))
+    """Workers for the map step: ``requested`` (``map.workers``), or for 0 the run's
+    (``runtime.workers``, :func:`daaam_cli.core.workers.run_workers`)."""
+    from daaam_cli.core.workers import run_workers
+
+    return requested if requested > 0 else run_workers()
 
 
 def prepared_frames(preparer: FramePreparer, frames: Iterable[RGBDFrame] | FrameFile, workers: int,

@@ -176,9 +176,11 @@ def run_map(run_path: Path, cfg: Any, force: bool = False, debug_images: int | N
     embedder on the other then). With ``feed`` (an opened, streaming
     :class:`~daaam_cli.ingest.feed.IngestFeed`) the frames come from an ingest running alongside,
     as it writes them, and the artifacts are written once that ingest has completed."""
+    from daaam_cli.core.workers import set_workers
     from daaam_cli.mapping.pipeline import MapStep
     from daaam_cli.mapping.prepare import FrameFile, map_workers, prepared_frames
 
+    set_workers(cfg.runtime.workers)
     run = RunDir(run_path)
     frames_path = run / layout.FRAMES
     n_debug = cfg.map.debug_images if debug_images is None else debug_images

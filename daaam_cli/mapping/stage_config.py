@@ -32,9 +32,9 @@ class MapConfig:
         "for their classes."))
     frame_stride: int = field(default=1, metadata=doc("Process every n-th ingested frame."))
     workers: int = field(default=0, metadata=doc(
-        "Threads: 1 runs everything in one; 2 decodes, segments and detects the next frames in a second "
-        "thread while the first tracks, lifts and integrates (the same artifacts, byte for byte); "
-        "0 = one per core the process may use, at most 2.", affects_results=False))
+        "Map workers: 1 prepares each frame in this process; 2 decodes, segments and detects the next "
+        "frames in a second process while this one tracks, lifts and integrates (the same artifacts, "
+        "byte for byte); 0 = as runtime.workers.", affects_results=False))
     integrate_stride: int = field(default=1, metadata=doc(
         "Integrate every n-th processed frame into the background volume."))
     place_visibility_depth_m: float = field(default=4.0, metadata=doc(

@@ -188,7 +188,11 @@ def text_embedder_ahead(cfg: EmbedderConfig | None = None) -> tuple[Callable[[],
                                                                        TextEmbedderProcess | None]:
     """Start loading the text embedder of ``cfg`` now; returns (a callable that gives it, waiting
     for it, and the child process it runs in, or None when it is loaded in this process)."""
+    from daaam_cli.core.workers import run_workers
+
     cfg = cfg or EmbedderConfig()
+    if run_workers() < 2:  # one worker: loaded here when first needed
+        return (lambda: make_text_embedder(cfg)), None
     if "sentence_transformers" in sys.modules:  # imported here already: loading it here costs little
         prefetch_text_embedder(cfg)
         return (lambda: make_text_embedder(cfg)), None

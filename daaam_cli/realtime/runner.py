@@ -143,6 +143,7 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     from daaam_cli.artifacts import map_tables as mt
     from daaam_cli.artifacts.run_dir import RunDir
     from daaam_cli.core.config_fields import config_hash
+    from daaam_cli.core.workers import set_workers
     from daaam_cli.describe import stage as ds
     from daaam_cli.describe.pipeline import DescribeStep
     from daaam_cli.errors import ConfigError, InputError
@@ -151,6 +152,7 @@ def _run_realtime(src: Path, out: Path, cfg: Any, speed: float, on_overrun: str,
     from daaam_cli.mapping.pipeline import MapStep
     from daaam_cli.mapping.prepare import map_workers, prepared_frames
 
+    set_workers(cfg.runtime.workers)
     if speed <= 0:
         raise ConfigError(f"--speed must be > 0, found {speed}")
     if on_overrun not in ("drop", "wait"):

@@ -235,9 +235,13 @@ class RosbagSource:
     # -- pass 2 -----------------------------------------------------------------------------
 
     def frames(self) -> Iterator[EncodedFrame]:
-        # Reading and parsing (Python) run in a thread while the consumer compresses and
-        # writes the previous row group (pyarrow, GIL released); reading a whole row group
-        # ahead lets the two overlap fully.
+        # With two workers reading and parsing (Python) run in a thread while the consumer
+        # compresses and writes the previous row group (pyarrow, GIL released); reading a whole
+        # row group ahead lets the two overlap fully. With one they take turns.
+        from daaam_cli.core.workers import run_workers
+
+        if run_workers() < 2:
+            return self._frames()
         depth = max(PREFETCH_FRAMES, int(getattr(self.cfg, "row_group_frames", 0) or 0))
         return _prefetched(self._frames, depth)
 

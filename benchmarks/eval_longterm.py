@@ -7,8 +7,8 @@ graph objects / considered ground-truth objects, recall and precision, the share
 objects with two or more nodes and nodes per found object (each three ways: the issue's count of
 every node within reach, the count of nodes nearest to the object, and what a perfect memory
 scores under the first), first/last-seen error (median / p90 of
-the nearest node), removals and moves known at the end, and moved objects remembered at each of
-their places. Recordings run ``--jobs`` at a time (one process each).
+the nearest node), removals and moves known at the end (three ways too), and moved objects
+remembered at each of their places. Recordings run ``--jobs`` at a time (one process each).
 
     .venv/bin/python benchmarks/eval_longterm.py --seeds 1,2,3 --duration 600 [--long] [--work DIR]
 """
@@ -60,6 +60,8 @@ def row(name: str, doc: dict) -> str:
         return "-" if lt.get(key) is None else f"{lt[key]:.1f}"
 
     events = [e for e in lt["event_rows"] if e["known"] is not None]
+    assigned = [e for e in lt["event_rows"] if e["known_assigned"] is not None]
+    known_assigned = sum(e["known_assigned"] for e in assigned)
     moved = [p.get("found", False) for mv in doc.get("moved_objects", []) for p in mv["placements"]]
     def pct(key: str) -> str:
         return "-" if lt.get(key) is None else f"{100 * lt[key]:.0f} %"
@@ -75,7 +77,9 @@ def row(name: str, doc: dict) -> str:
             f"{100 * (m['precision'] or 0):.1f} % | {dup} | {nodes} | "
             f"{sec('first_seen_error_median_s')} / {sec('first_seen_error_p90_s')} s | "
             f"{sec('last_seen_error_median_s')} / {sec('last_seen_error_p90_s')} s | "
-            f"{sum(e['known'] for e in events)} of {len(events)} ({lt['events_never_remembered']} never seen) | "
+            f"{sum(e['known'] for e in events)} of {len(events)} ({lt['events_never_remembered']} never seen) · "
+            f"{known_assigned} of {len(assigned)} ({lt['events_never_remembered_assigned']} never seen) · "
+            f"{lt['events_known_by_ground_truth']} of {lt['events']} | "
             f"{sum(moved)} of {len(moved)} |")
 
 

@@ -136,6 +136,16 @@ def test_longterm_metrics_by_hand(tmp_path):
     assert m["event_rows"][0]["known"] is None and m["events_never_remembered"] == 1
     assert not present_at(graph.objects[0], np.array([1.0, 0.0, 0.8]), 14.0, 0.3)
     assert present_at(graph.objects[0], np.array([1.0, 0.0, 0.8]), 12.0, 0.3)
+    assert m["event_rows"][0]["known_assigned"] is None and m["event_rows"][0]["knowable"] is True
+    # a bottle beside the mug stays: under the count its node is "present" at the mug's place, so not
+    # even a perfect memory knows the removal; counting only the mug's own nodes, it is known
+    bottle = _gt(5, "bottle", [1.2, 0.0, 0.8], [(1.0, 20.0)], size=0.2)
+    graph.objects.append(_object(16, [1.2, 0.0, 0.8], 1.0, 20.0, side=0.2))
+    m = longterm_metrics(graph, [mug, box, plant, table, bottle], events[:1], 20.0)
+    row = m["event_rows"][0]
+    assert row["present_at_old_place"] == [16] and row["known"] is False
+    assert row["known_assigned"] is True and row["knowable"] is False
+    assert (m["events_known"], m["events_known_assigned"], m["events_known_by_ground_truth"]) == (0, 1, 0)
     gt_file = tmp_path / "gt.json"
     gt_file.write_text(json.dumps({"duration_s": 20.0, "events": events + [{"type": "walk", "start_s": 1.0}]}))
     assert load_events(gt_file) == (events, 20.0)

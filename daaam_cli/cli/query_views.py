@@ -187,9 +187,17 @@ def print_memory_metrics(doc: dict[str, Any]) -> None:
             ("last-seen error median / p90 (s, nearest node)",
              f"{sec('last_seen_error_median_s')} / {sec('last_seen_error_p90_s')}"),
         ]
+        def said(known: bool | None) -> str:
+            return "never in memory" if known is None else ("yes" if known else "no")
+
+        if lt.get("event_rows"):
+            rows.append(("events known: count / nearest-object count / a perfect memory's",
+                         f"{lt['events_known']} / {lt.get('events_known_assigned', '-')} / "
+                         f"{lt.get('events_known_by_ground_truth', '-')} of {lt['events']}"))
         for ev in lt.get("event_rows") or []:
             rows.append((f"{ev['type']} #{ev['object_id']} at {ev['t_s']:.1f} s: known at the end",
-                         "never in memory" if ev["known"] is None else ("yes" if ev["known"] else "no")))
+                         f"{said(ev['known'])} · nearest-object count: {said(ev.get('known_assigned'))}"
+                         + ("" if ev.get("knowable", True) else " · not knowable under the count")))
     for name, value in rows:
         table.add_row(name, value)
     out.print(table)

@@ -25,6 +25,12 @@ Protocol, for simulator ground truth:
   lies within the object's reach of it, started by then, and is not marked gone
   (``absent_since_s``). A removal is *known* when no such object is present at the removed
   object's place; a move when none is present at its old place and one is at its new place.
+- That count too takes in neighbours of a similar size (the bottle beside a removed box is
+  "present" at the box's place), so two figures go with it: ``events_known_assigned``, where
+  only graph objects whose nearest ground-truth object (of any visibility) is the event's object count
+  (before, at the old place and at the new one), and ``events_known_by_ground_truth``, how many
+  events a perfect memory knows under the first count (none of the other static objects of a
+  fitting size lies within reach of the old place).
 
 Nothing here imports the CLI.
 """
@@ -144,13 +150,23 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
 
     at_end = graph.at(end_s)
     by_id = {g.id: g for g in gt_objects}
+    placed = [g for g in gt_objects if len(g.placements_xyz)]  # an event's object may be seen too briefly
+    owner_of = {objects[k].id: placed[i].id for k, i in enumerate(_nearest(positions, [g.placements_xyz for g in placed]))
+                if i >= 0}
+    in_events = {ev.get("object_id") for ev in events}
+    bystanders = [g for g in considered if g.id not in in_events and not len(g.trajectory)
+                  and len(g.placements_xyz) == 1 and g.size_xyz is not None]
     event_rows = []
     for ev in events:
         g = by_id.get(ev.get("object_id"))
         reach = reach_of(g)
         side = float(np.max(g.size_xyz)) if g is not None and g.size_xyz is not None else None
-        def fits(o: ObjectNode, side: float | None = side) -> bool:
-            return side is None or side / size_factor <= _largest_side(o) <= side * size_factor
+
+        def fits_side(s: float, side: float | None = side) -> bool:
+            return side is None or side / size_factor <= s <= side * size_factor
+
+        def fits(o: ObjectNode) -> bool:
+            return fits_side(_largest_side(o))
 
         could_be = [o for o in at_end.objects if fits(o)]
         old = np.asarray(ev["position_xyz"] if ev["type"] == "removed" else ev["from_xyz"], np.float64)
@@ -159,11 +175,17 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
         row: dict[str, Any] = {"type": ev["type"], "t_s": ev["t_s"], "object_id": ev.get("object_id"),
                                "remembered_before": before, "present_at_old_place": still}
         known: bool | None = not still
+        mine = {o.id for o in graph.objects if owner_of.get(o.id) == ev.get("object_id")}
+        known_mine: bool | None = not [i for i in still if i in mine]
         if ev["type"] == "moved":
             new = [o.id for o in could_be if present_at(o, np.asarray(ev["to_xyz"], np.float64), end_s, reach)]
             row["present_at_new_place"] = new
             known = known and bool(new)
+            known_mine = known_mine and any(i in mine for i in new)
         row["known"] = known if before else None  # never in memory: nothing to know
+        row["known_assigned"] = known_mine if any(i in mine for i in before) else None
+        row["knowable"] = not any(fits_side(float(np.max(b.size_xyz)))
+                                  and float(np.linalg.norm(b.placements_xyz[0] - old)) <= reach for b in bystanders)
         event_rows.append(row)
 
     found = len(counts)
@@ -180,5 +202,8 @@ def longterm_metrics(graph: SceneGraph, gt_objects: Sequence[GroundTruthObject],
         "last_seen_error_median_s": stat_of(last_err, "median"), "last_seen_error_p90_s": stat_of(last_err, "p90"),
         "events": len(event_rows), "events_known": sum(1 for r in event_rows if r["known"]),
         "events_never_remembered": sum(1 for r in event_rows if r["known"] is None),
+        "events_known_assigned": sum(1 for r in event_rows if r["known_assigned"]),
+        "events_never_remembered_assigned": sum(1 for r in event_rows if r["known_assigned"] is None),
+        "events_known_by_ground_truth": sum(1 for r in event_rows if r["knowable"]),
         "evaluated_at_s": end_s, "objects": rows, "event_rows": event_rows,
     }

@@ -102,6 +102,39 @@ def test_a_glimpse_before_the_first_long_track_starts_the_timeline(room, tmp_pat
     assert [(f.track_id, f.first_frame_index) for f in frags] == [(7, 5)]
 
 
+def _index_without_looking(step, track_id):
+    """Retire a track as if its surface had coincided with nothing yet (as when it saw another side
+    of an object than its glimpse did), then index it as a finished track."""
+    step.cfg.revisit.enabled = False
+    step._retire(track_id)
+    step.cfg.revisit.enabled = True
+    step.revisits.put(track_id, *step.lifter.cloud(track_id))
+    step.lifter.close(track_id)
+
+
+def test_a_glimpse_no_track_took_in_is_offered_again_at_the_end(room, tmp_path):
+    step = _step(tmp_path)
+    _feed(step, room, 1, 1, range(0, 5))  # the table, glimpsed
+    step._retire(1)
+    _feed(step, room, 2, 3, range(0, 4))  # the box on it, glimpsed, never seen again
+    step._retire(2)
+    _feed(step, room, 7, 1, range(5, 20))  # the table's long track, which did not take the glimpse in
+    _index_without_looking(step, 7)
+    assert step.resolve_track(1) == 1 and step.glimpses_taken_in == 0
+    step._take_in_glimpses()
+    assert step.resolve_track(1) == 7 and step.resolve_track(2) == 2 and step.glimpses_taken_in == 1
+    frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track)
+    assert [f.track_id for f in frags] == [7] and frags[0].first_frame_index == 0 and frags[0].num_obs == 5 + 15
+    # a glimpse seen alongside the track stays out at the end too
+    step = _step(tmp_path / "b")
+    _feed(step, room, 1, 1, range(8, 12))
+    step._retire(1)
+    _feed(step, room, 7, 1, range(5, 20))
+    _index_without_looking(step, 7)
+    step._take_in_glimpses()
+    assert step.resolve_track(1) == 1 and step.glimpses_taken_in == 0
+
+
 def test_another_object_or_colour_or_class_stays_apart(room, tmp_path):
     step = _step(tmp_path)
     _feed(step, room, 1, 1, range(0, 12))  # the table

@@ -327,6 +327,36 @@ class MapStep:
             self.revisits.put(into, *lift.cloud(into), glimpse=into in self._glimpses)
         lift.close(into)
 
+    def _take_in_glimpses(self) -> None:
+        """Glimpses that no track took in when it retired, offered once more to the finished tracks
+        as they stand at the end: a glimpse of one side of an object, before its first long track
+        saw another side, coincides with the surface its later revisits added (the same rules as at
+        retirement: seen at other times, no larger than the track, no class conflict)."""
+        if not self.cfg.revisit.enabled or not self._glimpses or len(self.revisits) <= len(self._glimpses):
+            return
+        lift = self.lifter
+        for g in sorted((t for t in self._glimpses if t in self.revisits), key=lambda t: lift.frame_span(t) or (0, 0)):
+            pts, chroma, n_pts = self.revisits.points(g)  # as indexed: no spilled store is read back
+            span, side = lift.frame_span(g), self.revisits.largest_side(g)
+            mine = self._class_weights(g)
+
+            def unfit(other: int, g: int = g, span: Any = span, side: float = side, mine: Any = mine) -> bool:
+                return (other == g or other in self._glimpses or not _apart(span, lift.frame_span(other))
+                        or self.revisits.largest_side(other) < side
+                        or classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS))
+
+            into = self.revisits.match(pts, None, conflicts=unfit, chroma=chroma, size=n_pts)
+            if into is None:
+                continue
+            lift.forget_points(g)  # the track's own surface; the glimpse adds its observations
+            lift.merge_tracks(g, into)
+            self._fold(g, into)
+            self.revisits.remove(g)
+            self._glimpses.discard(g)
+            self.revisit_joins += 1
+            self.glimpses_taken_in += 1
+            lift.close(into)
+
     def resolve_track(self, track_id: int) -> int:
         """The track a (possibly merged) track id ended up in."""
         seen = set()
@@ -340,6 +370,7 @@ class MapStep:
         t = time.perf_counter()
         for info in getattr(self.tracker, "tracks", []):  # still live: they end here, and may be revisits too
             self._retire(info.track_id)
+        self._take_in_glimpses()
         for row in self.rows:  # folded at retirement: the rows follow
             row.track_id = self.resolve_track(row.track_id)
         try:

@@ -92,6 +92,9 @@ class RevisitIndex:
     def __len__(self) -> int:
         return len(self._entries)
 
+    def __contains__(self, track_id: int) -> bool:
+        return int(track_id) in self._entries
+
     def put(self, track_id: int, points_xyz: np.ndarray, points_rgb: np.ndarray, glimpse: bool = False) -> None:
         """Index (or re-index, after a join) a finished track's points; a ``glimpse`` keeps fewer."""
         pts = np.asarray(points_xyz, dtype=np.float64)
@@ -108,6 +111,12 @@ class RevisitIndex:
         e = self._entries.get(int(track_id))
         return 0.0 if e is None else float((e.hi - e.lo).max())
 
+    def points(self, track_id: int) -> tuple[np.ndarray, np.ndarray | None, int]:
+        """An indexed track's points as kept for the test, their mean chromaticity and the number
+        of points they were subsampled from."""
+        e = self._entries[int(track_id)]
+        return e.points, e.chroma, e.size
+
     def remove(self, track_id: int) -> None:
         if self._entries.pop(int(track_id), None) is not None:
             self._stale = True
@@ -123,11 +132,13 @@ class RevisitIndex:
             self._hi = np.array([e.hi for e in self._entries.values()]).reshape(-1, 3)
             self._stale = False
 
-    def match(self, points_xyz: np.ndarray, points_rgb: np.ndarray,
-              conflicts: Any = None) -> int | None:
+    def match(self, points_xyz: np.ndarray, points_rgb: np.ndarray | None,
+              conflicts: Any = None, chroma: np.ndarray | None = None, size: int | None = None) -> int | None:
         """The finished track these points (a retiring track's) are a revisit of, or None. Among
         several, the one whose points coincide most with these. ``conflicts(track_id) -> bool``
-        rules a candidate out (the detector's votes name another class)."""
+        rules a candidate out (the detector's votes name another class). ``chroma``: the points'
+        mean chromaticity, when given instead of their colours; ``size``: the number of points
+        they were subsampled from, when they were (an indexed track's own)."""
         from scipy.spatial import cKDTree
 
         c = self.cfg
@@ -135,9 +146,10 @@ class RevisitIndex:
         if len(pts) < 10 or not self._entries:
             return None
         self._arrays()
-        size = len(pts)
+        thinning = max(1.0, float(np.sqrt(size / len(pts)))) if size else 1.0
+        size = size or len(pts)
         full = pts  # the finished tracks' points are looked up among all of these: a subsample of both
-        pts = pts[self._subsample(size)]  # sides would miss coincidences on a sparse side
+        pts = pts[self._subsample(len(pts))]  # sides would miss coincidences on a sparse side
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         side = max(float((hi - lo).max()), 1e-3)
         sides = np.clip(self._hi - self._lo, 1e-3, None).max(axis=1)
@@ -147,7 +159,8 @@ class RevisitIndex:
         near &= union <= c.max_growth * np.minimum(sides, side)
         if not near.any():
             return None
-        chroma = mean_chromaticity(np.asarray(points_rgb)[self._subsample(len(points_rgb))])
+        if points_rgb is not None:
+            chroma = mean_chromaticity(np.asarray(points_rgb)[self._subsample(len(points_rgb))])
         tree = None
         best: tuple[float, int] | None = None
         for k in np.flatnonzero(near):
@@ -162,7 +175,7 @@ class RevisitIndex:
             # a subsampled entry's points lie farther apart: widen the reach by its thinning (surface density)
             reach = c.distance_m * max(1.0, float(np.sqrt(e.size / len(e.points))))
             here = float(np.isfinite(cKDTree(e.points).query(pts, distance_upper_bound=reach)[0]).mean())
-            there = float(np.isfinite(tree.query(e.points, distance_upper_bound=c.distance_m)[0]).mean())
+            there = float(np.isfinite(tree.query(e.points, distance_upper_bound=c.distance_m * thinning)[0]).mean())
             small, large = (here, there) if size <= e.size else (there, here)
             if small >= c.min_overlap and large >= c.min_overlap_larger and (best is None or small > best[0]):
                 best = (small, tid)

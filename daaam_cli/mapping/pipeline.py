@@ -332,7 +332,7 @@ class MapStep:
         as they stand at the end: a glimpse of one side of an object, before its first long track
         saw another side, coincides with the surface its later revisits added (the same rules as at
         retirement: seen at other times, no larger than the track, no class conflict)."""
-        if not self.cfg.revisit.enabled or not self._glimpses or len(self.revisits) <= len(self._glimpses):
+        if not self.cfg.revisit.enabled or not self._glimpses:
             return
         lift = self.lifter
         for g in sorted((t for t in self._glimpses if t in self.revisits), key=lambda t: lift.frame_span(t) or (0, 0)):

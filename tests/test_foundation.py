@@ -241,6 +241,13 @@ def test_run_log_keeps_daaam_debug_not_other_libraries_debug_and_the_command_of_
         handler.handle(logging.getLogger(name).makeRecord(name, level, __file__, 0, text, (), None))
     log = (run / "run.log").read_text()
     assert log.index("daaam run x") < log.index("ours")
+    # a run that logs nothing more once its folder exists still gets its command line (at exit)
+    quiet = tmp_path / "quiet-run"
+    handler = _RunLogHandler(quiet)
+    handler.handle(logging.getLogger("daaam").makeRecord("daaam", logging.INFO, __file__, 0, "daaam run y", (), None))
+    quiet.mkdir()
+    handler.flush()
+    assert "daaam run y" in (quiet / "run.log").read_text()
     assert "ours" in log and "theirs at info" in log and "findfont" not in log
 
 

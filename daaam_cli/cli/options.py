@@ -71,9 +71,17 @@ class _RunLogHandler(logging.Handler):
             if len(self._waiting) < self._EARLY:
                 self._waiting.append(line)
             return
+        self._write("".join(self._waiting) + line)
+
+    def flush(self) -> None:
+        """Write what waited for the run folder once it exists (``logging`` flushes at exit)."""
+        if self._waiting and self.path.parent.is_dir():
+            self._write("".join(self._waiting))
+
+    def _write(self, text: str) -> None:
         try:
             with self.path.open("a", encoding="utf-8") as fh:
-                fh.write("".join(self._waiting) + line)
+                fh.write(text)
             self._waiting.clear()
         except OSError:
             pass

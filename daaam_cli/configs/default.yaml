@@ -54,8 +54,9 @@ ingest:
   # Pose estimation (`ingest.poses: estimate`, or `auto` on a recording without poses).
   estimate:
     # OpenMP threads for tracking and integration (open3d's kernels); 0: the machine's cores, at most
-    # 4. One by default: OpenMP threads spin while they wait, so on a loaded machine (the realtime
-    # mode's mapper and describer run beside ingest) more threads are slower, not faster.
+    # 4 (one with runtime.workers 1). One by default: OpenMP threads spin while they wait, so on a
+    # loaded machine (the realtime mode's mapper and describer run beside ingest) more threads are
+    # slower, not faster.
     threads: 1
     # Image scale the tracker works at (0.5: 320×240 from 640×480).
     resolution_scale: 0.5

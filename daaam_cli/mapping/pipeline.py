@@ -10,6 +10,7 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -297,8 +298,7 @@ class MapStep:
             span, side = lift.frame_span(track_id), float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
 
             def unfit(other: int) -> bool:
-                if other in self._glimpses and not glimpse and (
-                        not _apart(span, lift.frame_span(other)) or self.revisits.largest_side(other) > side):
+                if other in self._glimpses and not glimpse and not self._may_take_in(span, side, other):
                     return True
                 return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
 
@@ -327,6 +327,19 @@ class MapStep:
             self.revisits.put(into, *lift.cloud(into), glimpse=into in self._glimpses)
         lift.close(into)
 
+    def _may_take_in(self, span: tuple[int, int] | None, side: float, glimpse: int) -> bool:
+        """Whether a track seen over the frames ``span``, whose largest side is ``side``, may take in
+        the indexed ``glimpse``: seen at other times (one seen alongside it is a leak of a segment,
+        not a sighting) and no larger (a larger one saw more than this part of it)."""
+        return _apart(span, self.lifter.frame_span(glimpse)) and self.revisits.largest_side(glimpse) <= side
+
+    def _cannot_take_in(self, glimpse: int, its_classes: dict[int, float], track: int) -> bool:
+        """Whether ``glimpse`` may not join the finished ``track``: the glimpse itself, another
+        glimpse, against :meth:`_may_take_in`, or classes in conflict."""
+        return (track == glimpse or track in self._glimpses
+                or not self._may_take_in(self.lifter.frame_span(track), self.revisits.largest_side(track), glimpse)
+                or classes_conflict(its_classes, self._class_weights(track), _CLASS_PARAMS))
+
     def _take_in_glimpses(self) -> None:
         """Glimpses that no track took in when it retired, offered once more to the finished tracks
         as they stand at the end: a glimpse of one side of an object, before its first long track
@@ -337,14 +350,7 @@ class MapStep:
         lift = self.lifter
         for g in sorted((t for t in self._glimpses if t in self.revisits), key=lambda t: lift.frame_span(t) or (0, 0)):
             pts, chroma, n_pts = self.revisits.points(g)  # as indexed: no spilled store is read back
-            span, side = lift.frame_span(g), self.revisits.largest_side(g)
-            mine = self._class_weights(g)
-
-            def unfit(other: int, g: int = g, span: Any = span, side: float = side, mine: Any = mine) -> bool:
-                return (other == g or other in self._glimpses or not _apart(span, lift.frame_span(other))
-                        or self.revisits.largest_side(other) < side
-                        or classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS))
-
+            unfit = partial(self._cannot_take_in, g, self._class_weights(g))
             into = self.revisits.match(pts, None, conflicts=unfit, chroma=chroma, size=n_pts)
             if into is None:
                 continue

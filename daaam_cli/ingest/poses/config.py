@@ -12,7 +12,7 @@ class PoseEstimateConfig:
     """How camera poses are estimated when a recording has none (``ingest.poses``)."""
 
     threads: int = field(default=1, metadata=doc(
-        "OpenMP threads for tracking and integration (open3d's kernels); 0: the machine's cores, at most 4. "
+        "OpenMP threads for tracking and integration (open3d's kernels); 0: the machine's cores, at most 4 (one with runtime.workers 1). "
         "One by default: OpenMP threads spin while they wait, so on a loaded machine (the realtime mode's "
         "mapper and describer run beside ingest) more threads are slower, not faster."))
     resolution_scale: float = field(default=0.5, metadata=doc(

@@ -50,12 +50,13 @@ class EstimatedPoses:
 
 def threads_for(requested: int) -> Any:
     """A context factory that lets OpenMP (open3d's kernels) use ``requested`` threads (0: the
-    machine's cores, at most 4) inside it; the CLI runs everything else with one."""
-    import os
-
+    machine's cores, at most 4, or one when ``runtime.workers`` is 1) inside it; the CLI runs
+    everything else with one."""
     from threadpoolctl import ThreadpoolController
 
-    n = requested if requested > 0 else min(4, len(os.sched_getaffinity(0)))
+    from daaam_cli.core.workers import run_workers, usable_cores
+
+    n = requested if requested > 0 else (1 if run_workers() < 2 else min(4, usable_cores()))
     controller = ThreadpoolController()
     return lambda: controller.limit(limits=n, user_api="openmp")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from daaam_cli.describe.context import align_to_up, fragment_geometry, support_of
 from daaam_cli.describe.pipeline import majority_vote
@@ -63,3 +64,51 @@ def test_best_views_prefer_centred_and_near():
     T[2, 2, 3] = -10.0  # too far
     views = best_views(np.array([0.0, 0.0, 2.0]), T, K, (640, 480), 4.0, n=3, min_separation=1)
     assert views[0] == 0 and 2 not in views
+
+
+class _CountingEmbedder:
+    """Records each call's texts; a text's vector is its length and its first character."""
+
+    dim = 2
+
+    def __init__(self, fail_on: str | None = None) -> None:
+        self.calls: list[list[str]] = []
+        self.fail_on = fail_on
+
+    def embed(self, texts):
+        self.calls.append(list(texts))
+        if self.fail_on in texts:
+            raise ValueError(f"cannot embed {self.fail_on!r}")
+        return np.array([[len(t), ord(t[0])] for t in texts], np.float32)
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_text_batches_embed_each_text_once_in_groups_fixed_by_the_texts_order(threaded):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from daaam_cli.core.workers import InlineExecutor
+    from daaam_cli.describe.text_batches import TextBatches
+
+    emb = _CountingEmbedder()
+    with (ThreadPoolExecutor(1) if threaded else InlineExecutor()) as pool:
+        batches = TextBatches(lambda: emb, pool, group=3)
+        batches.add(["a", "bb", "a"])  # two new texts: nothing sent yet
+        assert emb.calls == []
+        batches.add(["ccc", "dddd", "bb"])  # the third new text fills a group
+        vecs = batches.vectors(["ccc", "e", "a", "e"])  # "e" is new: a last group of one
+    assert emb.calls == [["a", "bb", "ccc"], ["dddd", "e"]]  # the same groups with a thread or without
+    assert vecs.tolist() == [[3, ord("c")], [1, ord("e")], [1, ord("a")], [1, ord("e")]]
+    assert batches.groups == 2 and batches.distinct == 5
+    assert batches.vectors([]).shape == (0, 2)
+
+
+def test_text_batches_raise_the_embedders_error_where_the_vectors_are_asked_for():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from daaam_cli.describe.text_batches import TextBatches
+
+    with ThreadPoolExecutor(1) as pool:
+        batches = TextBatches(lambda: _CountingEmbedder(fail_on="bad"), pool, group=2)
+        batches.add(["good", "bad"])  # submitted; its error waits for the caller
+        with pytest.raises(ValueError, match="cannot embed 'bad'"):
+            batches.vectors(["good"])

@@ -144,7 +144,7 @@ def test_the_embedder_process_embeds_bit_for_bit_as_in_this_process(minilm):
         assert proc.peak_rss_mb() is None or proc.peak_rss_mb() > 50  # it holds the model
     finally:
         proc.close()
-    assert not proc.proc.is_alive()
+    assert not proc.proc.is_alive() and proc.proc.exitcode == 0  # it ended on the stop, not terminated
     # sentence-transformers is imported in this process (the fixture): it is loaded here, not in a child
     get, child = text_embedder_ahead(EmbedderConfig())
     assert child is None and np.array_equal(get().embed(texts), minilm.embed(texts))

@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import ClassTally, mask_votes, name_the_class, plausible_classes, resolve_class
+from daaam_cli.core.classes import (
+    ClassTally,
+    embedding_text,
+    mask_votes,
+    name_the_class,
+    plausible_classes,
+    resolve_class,
+)
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.describe.config import DescribeConfig
 from daaam_cli.describe.context import FLOOR, FragmentGeometry, supporter_of
@@ -97,6 +104,8 @@ class DescribeStep:
     detector: Any = None  # a Detector, or None (no detector: no classes)
     detector_status: dict[str, Any] = field(default_factory=dict)
     prior_votes: list[tuple[int, int, float, int]] = field(default_factory=list)  # the map's (fid, cid, w, frame)
+    # given the texts of descriptions as they come back (to embed them ahead, describe/text_batches.py)
+    on_texts: Callable[[list[str]], None] | None = None
 
     def __post_init__(self) -> None:
         self.describer = make_describer(self.cfg.describer)
@@ -274,6 +283,8 @@ class DescribeStep:
         self._collect(self.queue.flush())
 
     def _collect(self, results: list[Any]) -> None:
+        if self.on_texts is not None and results:
+            self.on_texts([t for r in results for t in self._texts_of(r)])
         for r in results:
             if r.key in self._twin_of:  # the class-free text of a classed item
                 main = self._twin_of.pop(r.key)
@@ -287,6 +298,14 @@ class DescribeStep:
             if cls is not None and self._names_classes and row.match_text is None:
                 self._rows[r.key] = row
             self.descriptions.append(row)
+
+    def _texts_of(self, result: Any) -> tuple[str, ...]:
+        """The texts a description's result will most likely be embedded as: the text itself and,
+        for a classed item, the text search compares (its class's other names appended)."""
+        if result.key in self._twin_of:
+            return (result.text,)
+        cls = self._meta[result.key][6]
+        return (embedding_text(result.text, cls), result.text) if cls else (result.text,)
 
     def finish(self) -> list[DescriptionRow]:
         """Describe what is pending; descriptions made before a fragment's class was known get it

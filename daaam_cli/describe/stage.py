@@ -16,6 +16,7 @@ from daaam_cli.artifacts.atomic import write_json_atomic
 from daaam_cli.artifacts.parquet_io import TableHeader, read_header, read_table, write_table
 from daaam_cli.artifacts.run_dir import RunDir, StageOutcome, fingerprint_of
 from daaam_cli.core.config_fields import config_hash
+from daaam_cli.describe.text_batches import TextBatches
 
 SEL_FORMAT, DESC_FORMAT, PLACE_DESC_FORMAT, CLASS_FORMAT = (
     "daaam.describe.selections", "daaam.describe.descriptions", "daaam.describe.place_descriptions",
@@ -60,23 +61,17 @@ def fragment_geometries(frags: Any, up: np.ndarray, floor_h: float | None) -> di
 
 
 def _embed_descriptions(cfg: Any, descriptions: list[Any], seen: list[str], match: list[str], reader: Any,
-                        get_mask_of: Any, text_embedder: Any = None
-                        ) -> tuple[Any, np.ndarray, np.ndarray, dict[str, Any], int, float]:
-    """(text embedder, features, class-free features, feature record, distinct texts, seconds
-    waited for the embedder to be loaded) of the descriptions: each distinct text is embedded
-    once, the one search compares (``seen``, with the class) and the one reconciliation compares
-    (``match``, without), with the image embedder's part when there is one."""
-    from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder, make_text_embedder
+                        get_mask_of: Any, batches: TextBatches) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """(features, class-free features, feature record) of the descriptions: each distinct text is
+    embedded once (by ``batches``, most of them while the windows were described), the one search
+    compares (``seen``, with the class) and the one reconciliation compares (``match``, without),
+    with the image embedder's part when there is one."""
+    from daaam_cli.models.embedder import feature_record, fragment_feature, make_image_embedder
 
-    t = time.perf_counter()
-    text_emb = make_text_embedder(cfg.describe.embedder) if text_embedder is None else text_embedder()
-    waited_s = time.perf_counter() - t  # for the model to be loaded (elsewhere, while the windows were described)
     image_emb = make_image_embedder(cfg.describe.embedder)
-    unique = sorted(set(seen) | set(match))  # many descriptions read alike: embed each text once
-    unique_vecs = text_emb.embed(unique) if unique else np.zeros((0, int(text_emb.dim)), np.float32)
-    row_of = {t: k for k, t in enumerate(unique)}
-    text_vecs = unique_vecs[[row_of[t] for t in seen]] if seen else unique_vecs
-    match_vecs = unique_vecs[[row_of[t] for t in match]] if match else unique_vecs
+    batches.add(seen)
+    batches.add(match)
+    text_vecs, match_vecs = batches.vectors(seen), batches.vectors(match)
     if int(image_emb.dim) and descriptions:
         image_vecs = image_emb.embed([(reader.get(d.frame_index).rgb, get_mask_of(d)) for d in descriptions])
         feats = fragment_feature(text_vecs, image_vecs)
@@ -84,20 +79,22 @@ def _embed_descriptions(cfg: Any, descriptions: list[Any], seen: list[str], matc
     else:
         feats = fragment_feature(text_vecs) if descriptions else text_vecs
         match_feats = fragment_feature(match_vecs) if descriptions else match_vecs
-    return text_emb, feats, match_feats, feature_record(text_emb, image_emb).to_dict(), len(unique), waited_s
+    return feats, match_feats, feature_record(batches.embedder(), image_emb).to_dict()
 
 
 def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, descriptions: list[Any],
                        get_mask_of: Any, t0: float, m: dict[str, Any] | None = None,
-                       text_embedder: Any = None) -> dict[str, Any]:
+                       text_embedder: Any = None, batches: TextBatches | None = None) -> dict[str, Any]:
     """Place descriptions, embeddings and every describe/ artifact, from finished window
     descriptions (shared by the batch stage and the realtime runner).
 
     ``get_mask_of(description) -> (H, W) bool`` gives the mask a description was made from;
     ``m``: the map's tables as :func:`load_map` reads them (read here when not given);
     ``text_embedder``: a callable giving the text embedder (default: loaded here, see
-    :func:`daaam_cli.models.embedder_process.text_embedder_ahead`). The places are described in
-    a second thread while the descriptions are embedded.
+    :func:`daaam_cli.models.embedder_process.text_embedder_ahead`); ``batches``: the
+    :class:`TextBatches` that embedded texts while the windows were described (default: one made
+    here with ``text_embedder``, working in this thread). The places are described in a second
+    thread while the descriptions are embedded.
     """
     import pyarrow as pa
 
@@ -132,21 +129,22 @@ def describe_and_write(run: RunDir, cfg: Any, section_hash: str, step: Any, desc
     texts = [d.text for d in descriptions]
     seen = [embedding_text(d.text, d.class_name) for d in descriptions]  # what search compares
     match = [d.match_text or d.text for d in descriptions]  # what reconciliation compares: no class
+    if batches is None:
+        from daaam_cli.core.workers import InlineExecutor
+        from daaam_cli.models.embedder import make_text_embedder
+
+        batches = TextBatches(text_embedder or (lambda: make_text_embedder(cfg.describe.embedder)), InlineExecutor())
     with background_executor("daaam-describe-places") as pool:
         placing = pool.submit(places)
-        t_emb0 = time.perf_counter()
-        text_emb, feats, match_feats, record, n_unique, waited_s = _embed_descriptions(
-            cfg, descriptions, seen, match, reader, get_mask_of, text_embedder)
-        t_emb1 = time.perf_counter()
+        feats, match_feats, record = _embed_descriptions(cfg, descriptions, seen, match, reader, get_mask_of, batches)
         place_desc = placing.result()
     place_texts = [p.text for p in place_desc]
-    t_place_emb = time.perf_counter()
-    place_feats = text_emb.embed(place_texts) if place_texts else np.zeros((0, int(text_emb.dim)), np.float32)
-    embed_s = (t_emb1 - t_emb0 - waited_s) + (time.perf_counter() - t_place_emb)
-    n_embedded = n_unique + len(place_texts)
+    place_feats = batches.vectors(place_texts)
+    text_emb = batches.embedder()
+    embed_s, n_embedded = batches.embed_s, batches.distinct
     embedding = {"texts": len(seen) + len(match) + len(place_texts), "distinct_texts": n_embedded,
-                 "ms_per_text": round(1e3 * embed_s / n_embedded, 3) if n_embedded else 0.0,
-                 "waited_for_model_s": round(waited_s, 3)}
+                 "groups": batches.groups, "ms_per_text": round(1e3 * embed_s / n_embedded, 3) if n_embedded else 0.0,
+                 "waited_for_model_s": round(batches.waited_for_model_s, 3)}
     if callable(getattr(text_emb, "peak_rss_mb", None)):  # it runs in a child process: its memory
         embedding["process_peak_rss_mb"] = text_emb.peak_rss_mb()
 
@@ -244,10 +242,20 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
     fingerprint = describe_fingerprint(cfg, map_record.get("fingerprint"))
 
     def body() -> dict[str, Any]:
+        from daaam_cli.core.workers import background_executor
+
+        embedding = background_executor("daaam-describe-embed")
+        try:
+            return described(embedding)
+        finally:  # groups not started yet are dropped when describing failed
+            embedding.shutdown(wait=True, cancel_futures=True)
+
+    def described(embedding: Any) -> dict[str, Any]:
         from daaam_cli.models.embedder_process import text_embedder_ahead
 
         t0 = time.perf_counter()
         text_embedder, _ = text_embedder_ahead(cfg.describe.embedder)  # loads while the windows are described
+        batches = TextBatches(text_embedder, embedding)  # embeds each window's texts as it is described
         m = load_map(run)
         obs, frags = m["obs"], m["frags"]
         reader = frames_artifact.FrameReader(run / layout.FRAMES)
@@ -271,7 +279,7 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             mv = read_table(run / layout.MAP_CLASS_VOTES, mt.CLASS_VOTES_FORMAT, mt.MAJOR)
             prior = list(zip(mv.column("fragment_id").to_pylist(), mv.column("class_id").to_pylist(),
                              mv.column("weight").to_pylist(), mv.column("frame_index").to_pylist(), strict=True))
-        step = DescribeStep(cfg.describe, reader.get, get_mask, {}, prior_votes=prior)
+        step = DescribeStep(cfg.describe, reader.get, get_mask, {}, prior_votes=prior, on_texts=batches.add)
         num_frames = int(traj_frames.max()) + 1 if len(traj_frames) else 0
 
         def windows() -> Iterator[tuple[Any, int, int]]:
@@ -291,6 +299,6 @@ def run_describe(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         def mask_of(d: Any) -> np.ndarray:
             return get_mask(int(np.flatnonzero((obs_frame == d.frame_index) & (obs_frag == d.fragment_id))[0]))
 
-        return describe_and_write(run, cfg, section_hash, step, descriptions, mask_of, t0, m, text_embedder)
+        return describe_and_write(run, cfg, section_hash, step, descriptions, mask_of, t0, m, batches=batches)
 
     return run.run_stage("describe", fingerprint, OUTPUTS, body, force=force)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import atexit
 import multiprocessing as mp
+import os
 import sys
 import threading
 from collections.abc import Callable, Sequence
@@ -30,7 +31,11 @@ from daaam_cli.models.embedder import TextEmbedder, make_text_embedder, prefetch
 
 def _child_main(cfg: EmbedderConfig, conn: Any) -> None:
     """The child: load the embedder, report (name, model, dim), then embed each list of texts
-    it is sent until it is sent None, or until the parent is gone (killed: the pipe closes)."""
+    it is sent until it is sent None, or until the parent is gone (killed: the pipe closes).
+
+    Sent None, it ends at once (``os._exit``): it holds no file and no other process, and the
+    interpreter's teardown of torch and transformers took 1.3 s that the parent, joining it at
+    exit, waited for after the last stage had finished."""
     _thread_lock_for_progress_bars()
     try:
         try:
@@ -48,6 +53,11 @@ def _child_main(cfg: EmbedderConfig, conn: Any) -> None:
             conn.send(reply)
     except (EOFError, OSError):  # the parent is gone
         return
+    conn.close()
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    os._exit(0)
 
 
 def _thread_lock_for_progress_bars() -> None:

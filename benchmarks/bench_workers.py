@@ -7,7 +7,7 @@ threads still overlap on the second core) and "one core", the default configurat
 one CPU (the process and its children: the workers come out as 1), which checks that one worker
 is what one core gives.
 
-    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N] [--ceiling]
+    .venv/bin/python benchmarks/bench_workers.py [--recording REC ...] [--work DIR] [--repeat N] [--rows "1 worker,..."] [--ceiling]
 
 Without ``--recording`` it simulates the demo apartment (``daaam sim --preset apartment --seed
 1``, as ``make demo``) and adds ``../shared/data/7scenes_redkitchen_tsdf`` when that folder
@@ -100,15 +100,18 @@ CONFIGS = (("1 worker", "runtime.workers=1", False), ("map 1 worker", "map.worke
 COMPARED = ("1 worker", "map 1 worker", "one core")
 
 
-def bench(recording: Path, work: Path, repeat: int = 1) -> None:
-    """Each configuration ``repeat`` times, alternating (this machine's speed drifts by 10-20 %
-    over minutes); the table shows each stage's median."""
+def bench(recording: Path, work: Path, repeat: int = 1, rows: tuple[str, ...] = ()) -> None:
+    """Each configuration (those named in ``rows``, default all; "default" always) ``repeat``
+    times, alternating (this machine's speed drifts by 10-20 % over minutes); the table shows each
+    stage's median."""
     import statistics
 
-    tries: dict[str, list[tuple[dict[str, float], float]]] = {label: [] for label, _, _ in CONFIGS}
+    configs = [c for c in CONFIGS if not rows or c[0] in rows or c[0] == "default"]
+    compared = [label for label in COMPARED if any(c[0] == label for c in configs)]
+    tries: dict[str, list[tuple[dict[str, float], float]]] = {label: [] for label, _, _ in configs}
     folders = {}
     for k in range(max(1, repeat)):
-        for label, setting, one_core in CONFIGS:
+        for label, setting, one_core in configs:
             run = work / label.replace(" ", "_") / f"try{k}"
             shutil.rmtree(run, ignore_errors=True)
             t0 = time.perf_counter()
@@ -128,16 +131,16 @@ def bench(recording: Path, work: Path, repeat: int = 1) -> None:
         print(f"{label:>12} | " + " ".join(f"{seconds[s]:8.1f}s" for s in STAGES)
               + f" | {total:9.1f}s {n_frames / total:8.2f} {wall:6.1f}s")
     if repeat > 1:
-        for label in COMPARED:
+        for label in compared:
             ratios = [a[0]["all"] / b[0]["all"] for a, b in zip(tries[label], tries["default"], strict=True)]
             print(f"{'':>12}   all-stage speed-up of default against {label}, per try: "
                   + ", ".join(f"{r:.2f}x" for r in ratios))
     default = runs["default"][1]
-    for label in COMPARED:
+    for label in compared:
         one = runs[label][1]
         print(f"{'speed-up':>12} | " + " ".join(f"{one[s] / default[s]:8.2f}x" for s in STAGES)
               + f" | {totals[label] / totals['default']:9.2f}x  (default against {label})")
-    for label in COMPARED:
+    for label in compared:
         diff = differing(runs[label][0], runs["default"][0])
         print(f"artifacts of {label} and default: "
               + ("byte-identical (timings and paths aside)" if not diff else f"DIFFER: {diff}"))
@@ -148,6 +151,8 @@ def main() -> None:
     ap.add_argument("--recording", type=Path, nargs="*", help="recordings to run (default: demo + 7-Scenes)")
     ap.add_argument("--work", type=Path, help="keep the runs here (default: a temporary folder)")
     ap.add_argument("--repeat", type=int, default=1, help="runs of each configuration, alternating (median shown)")
+    ap.add_argument("--rows", default="", help="comma-separated configurations to run besides default "
+                    f"(of: {', '.join(c[0] for c in CONFIGS)}; default all)")
     ap.add_argument("--ceiling", action="store_true",
                     help="also measure what two cores give on this work at best (two one-worker runs at once)")
     args = ap.parse_args()
@@ -164,7 +169,7 @@ def main() -> None:
     print(f"cores usable: {len(os.sched_getaffinity(0))}; map workers by default: "
           f"{min(2, len(os.sched_getaffinity(0)))}")
     for k, rec in enumerate(recordings):
-        bench(rec, work / f"rec{k}", args.repeat)
+        bench(rec, work / f"rec{k}", args.repeat, tuple(r.strip() for r in args.rows.split(",") if r.strip()))
         if args.ceiling:
             ceiling(rec, work / f"rec{k}")
     if args.work is None:

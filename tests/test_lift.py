@@ -298,3 +298,29 @@ def test_retired_tracks_wait_on_disk_and_come_back_exactly(room, tmp_path):
         assert a.track_id == b.track_id and a.num_obs == b.num_obs
         np.testing.assert_array_equal(a.points_xyz, b.points_xyz)
         np.testing.assert_array_equal(a.centroid_xyz, b.centroid_xyz)
+
+
+def test_masks_lifted_ahead_make_the_fragments_the_accumulator_makes_from_the_masks(room):
+    """The map's prepare process lifts each mask (lift_mask) and the accumulator only adds the
+    voxels: the fragments are those it makes lifting the masks itself, to the bit."""
+    from daaam_cli.mapping.lift_mask import lift_mask
+
+    seq, cfg = room, LiftConfig(max_points_per_fragment=500)  # small: the voxel store compacts often
+    ahead, itself = FragmentAccumulator(cfg), FragmentAccumulator(cfg)
+    for f, inst in zip(seq.frames, seq.instance_ids, strict=True):
+        for box in seq.boxes:
+            m = inst == box.instance_id
+            lifted = lift_mask(cfg, m, f)
+            a = ahead.add(f.index, f.stamp_ns, box.instance_id, None, f, lifted=lifted)
+            b = itself.add(f.index, f.stamp_ns, box.instance_id, m, f)
+            assert a.num_valid_px == b.num_valid_px and a.pixel_area == b.pixel_area
+            assert (lifted.keys is None) == (a.num_valid_px < cfg.min_valid_pixels)
+    got, want = ahead.finalize(), itself.finalize()
+    assert len(got) == len(want) > 0
+    for g, w in zip(got, want, strict=True):
+        assert g.track_id == w.track_id
+        assert np.array_equal(g.points_xyz, w.points_xyz) and np.array_equal(g.points_rgb, w.points_rgb)
+        assert np.array_equal(g.obs_centroid_xyz, w.obs_centroid_xyz, equal_nan=True)
+        assert np.array_equal(g.centroid_xyz, w.centroid_xyz, equal_nan=True)
+    with pytest.raises(ValueError, match="needs a mask"):
+        ahead.add(0, 0, 1, None, seq.frames[0])

@@ -18,12 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from daaam_cli.core.camera import backproject_pixels
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.types import RGBDFrame
-
-_KEY_OFFSET = 1 << 20  # voxel indices in [-2^20, 2^20) per axis: ±21 km at 2 cm
-_KEY_MASK = (1 << 21) - 1
+from daaam_cli.mapping.lift_mask import LiftedMask, lift_mask
 
 
 @dataclass
@@ -180,12 +177,6 @@ class _TrackState:
     spilled: Path | None = None  # the store of a retired track, on disk until the end
 
 
-def _pack_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
-    idx = np.floor(points / voxel_size).astype(np.int64) + _KEY_OFFSET
-    np.clip(idx, 0, _KEY_MASK, out=idx)
-    return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
-
-
 def _merge_chunks(chunks: list[_VoxelChunk]) -> _VoxelChunk:
     """Merge voxel chunks (given in observation order) into one with unique keys."""
     if len(chunks) == 1:
@@ -268,99 +259,39 @@ class FragmentAccumulator:
         state = self._tracks.get(track_id)
         return None if state is None or not state.frame_index else (state.frame_index[0], state.frame_index[-1])
 
-    def add(self, frame_index: int, stamp_ns: int, track_id: int, mask: np.ndarray, frame: RGBDFrame,
-            bbox_xyxy: tuple[int, int, int, int] | None = None) -> Observation:
+    def add(self, frame_index: int, stamp_ns: int, track_id: int, mask: np.ndarray | None, frame: RGBDFrame,
+            bbox_xyxy: tuple[int, int, int, int] | None = None, lifted: LiftedMask | None = None) -> Observation:
         """Lift one mask of ``frame`` for ``track_id``.
 
         ``mask``: (H, W) bool in the frame's image. ``bbox_xyxy`` (optional, inclusive pixel
-        box that contains the mask) only speeds up the mask scan.
+        box that contains the mask) only speeds up the mask scan. ``lifted``: the mask already
+        lifted by :func:`~daaam_cli.mapping.lift_mask.lift_mask` with this config (the map's
+        prepare process does it), used instead of ``mask``.
         Returns the :class:`Observation` (its centroid is NaN when the mask has fewer than
         ``min_valid_pixels`` usable depth readings; the observation still counts).
         """
         cfg = self.config
-        depth = frame.depth_m
-        H, W = depth.shape
-        if mask.shape != (H, W):
-            raise ValueError(f"mask shape {mask.shape} does not match the frame's depth {depth.shape}")
-        if bbox_xyxy is not None:
-            x0, y0, x1, y1 = (int(v) for v in bbox_xyxy)
-            x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, W - 1), min(y1, H - 1)
-            sub = np.flatnonzero(mask[y0:y1 + 1, x0:x1 + 1])  # 1-D nonzero: ~10x faster than 2-D
-            w_sub = x1 - x0 + 1
-            flat = (sub // w_sub + y0) * W + (sub % w_sub + x0)
-        else:
-            flat = np.flatnonzero(mask)
-        area = int(flat.size)
-        if area:
-            cols = flat % W
-            box = (int(cols.min()), int(flat[0] // W), int(cols.max()), int(flat[-1] // W))
-        else:
-            box = (0, 0, -1, -1)
-        d = depth.reshape(-1)[flat]
-        ok = (d >= cfg.depth_min_m) & (d <= cfg.depth_max_m)  # NaN fails both
-        flat = flat[ok]
-        if flat.size > cfg.max_pixels_per_observation:
-            step = flat.size / cfg.max_pixels_per_observation
-            flat = flat[(np.arange(cfg.max_pixels_per_observation) * step).astype(np.int64)]
+        if lifted is None:
+            if mask is None:
+                raise ValueError("add needs a mask or its lifted voxels")
+            lifted = lift_mask(cfg, mask, frame, bbox_xyxy)
         state = self._tracks.setdefault(track_id, _TrackState())
         obs_idx = len(state.frame_index)
-        centroid = np.full(3, np.nan)
-        extent = float("nan")
-        num_valid = 0
-        if flat.size >= cfg.min_valid_pixels:
-            flat = self._depth_inliers(depth.reshape(-1), flat, box, float(frame.intrinsics.fx))
-            num_valid = int(flat.size)
-        if num_valid >= cfg.min_valid_pixels:
-            pts_cam = backproject_pixels(depth, frame.intrinsics, flat)
-            T = np.asarray(frame.T_world_cam, dtype=np.float64)
-            pts = pts_cam.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
-            # 5 / 50 / 95 % per axis by nearest rank: one partition instead of np.percentile's
-            # interpolating path (3x cheaper; sub-millimetre apart for the ≥ 20 points used here)
-            n_pts = pts.shape[0]
-            ranks = [int(round(q * (n_pts - 1))) for q in (0.05, 0.5, 0.95)]
-            lo, centroid, hi = np.partition(pts, ranks, axis=0)[ranks]
-            extent = float(np.max(hi - lo))
-            rgb = frame.rgb.reshape(-1, 3)[flat].astype(np.float64)
-            keys = _pack_keys(pts, cfg.voxel_size_m)
-            uniq, inverse = np.unique(keys, return_inverse=True)
-            n = uniq.size
-            sums_xyz = np.empty((n, 3))
-            sums_rgb = np.empty((n, 3))
-            for a in range(3):
-                sums_xyz[:, a] = np.bincount(inverse, weights=pts[:, a], minlength=n)
-                sums_rgb[:, a] = np.bincount(inverse, weights=rgb[:, a], minlength=n)
-            counts = np.bincount(inverse, minlength=n).astype(np.int64)
-            state.pending.append(_VoxelChunk(uniq, sums_xyz, sums_rgb, counts, np.full(n, obs_idx, np.int64)))
+        if lifted.keys is not None:
+            n = lifted.keys.size
+            state.pending.append(_VoxelChunk(lifted.keys, lifted.sums_xyz, lifted.sums_rgb, lifted.counts,
+                                             np.full(n, obs_idx, np.int64)))
             state.pending_size += n
             if state.pending_size > max(4096, cfg.max_points_per_fragment):
                 self._compact(state)
         state.frame_index.append(int(frame_index))
         state.stamp_ns.append(int(stamp_ns))
-        state.centroid.append(centroid)
-        state.pixel_area.append(area)
-        state.bbox.append(box)
-        state.extent.append(extent)
-        return Observation(int(frame_index), int(stamp_ns), int(track_id), centroid, area, num_valid, box, extent)
-
-    def _depth_inliers(self, depth_flat: np.ndarray, flat: np.ndarray, box: tuple[int, int, int, int],
-                       fx: float) -> np.ndarray:
-        """Drop mask pixels whose depth belongs to background seen past the object's outline."""
-        cfg = self.config
-        order = np.argsort(depth_flat[flat], kind="stable")
-        flat = flat[order]
-        d = depth_flat[flat]
-        m = d.size // 2
-        med = float(d[m])
-        gap = max(cfg.depth_gap_m, cfg.depth_gap_rel * med)
-        jumps = np.flatnonzero(np.diff(d) > gap)  # a jump at k separates d[k] and d[k + 1]
-        lo = int(jumps[jumps < m].max()) + 1 if np.any(jumps < m) else 0
-        hi = int(jumps[jumps >= m].min()) + 1 if np.any(jumps >= m) else d.size
-        lateral_m = (max(box[2] - box[0], box[3] - box[1]) + 1) * med / fx
-        band = max(cfg.depth_band_min_m, min(cfg.depth_band_rel * med, lateral_m))
-        keep = np.zeros(d.size, dtype=bool)
-        keep[lo:hi] = True
-        keep &= np.abs(d - med) <= band
-        return np.sort(flat[keep])
+        state.centroid.append(lifted.centroid_xyz)
+        state.pixel_area.append(lifted.area_px)
+        state.bbox.append(lifted.box)
+        state.extent.append(lifted.extent_m)
+        return Observation(int(frame_index), int(stamp_ns), int(track_id), lifted.centroid_xyz, lifted.area_px,
+                           lifted.num_valid, lifted.box, lifted.extent_m)
 
     def current_points(self, track_id: int) -> np.ndarray:
         """(N, 3) voxel-averaged world points of a live track so far (empty when unknown)."""

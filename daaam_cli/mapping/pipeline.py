@@ -19,11 +19,11 @@ import numpy as np
 from daaam_cli.core.classes import ClassTally, ClassVoteParams, classes_conflict, mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
-from daaam_cli.mapping.detections import box_members, group_votes, guide_segments, sure_detections
+from daaam_cli.mapping.detections import box_members, group_votes
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
-from daaam_cli.mapping.prepare import FramePreparer, PreparedFrame
+from daaam_cli.mapping.prepare import FramePreparer, PreparedFrame, tracker_association
 from daaam_cli.mapping.revisit import RevisitIndex
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
@@ -115,15 +115,11 @@ class MapStep:
     def __post_init__(self) -> None:
         self.places_cfg, self.platform_used = resolve_platform(self.cfg.places, self.platform)
         self.preparer = FramePreparer(self.cfg, None if self.up_world is None else tuple(self.up_world))
-        association = self.cfg.tracker.association
-        if association == "auto":
-            association = "ground_truth" if self.cfg.segmenter.name == "oracle" else "botsort"
+        association = tracker_association(self.cfg)
         if association not in ("botsort", "ground_truth"):
             from daaam_cli.errors import ConfigError
 
             raise ConfigError(f"map.tracker.association '{association}' is not one of auto, botsort, ground_truth")
-        # ground-truth segments are the whole truth: a seeded segment would have no ground-truth id
-        self._seed_segments = association != "ground_truth"
         if association == "ground_truth":
             from daaam_cli.mapping.gt_tracker import GroundTruthTracker
 
@@ -153,9 +149,7 @@ class MapStep:
         self._glimpses: set[int] = set()  # indexed tracks too short to be fragments on their own
         self._tally = ClassTally()  # the detector's votes by track id, for the revisit test
         self._members: dict[int, list[int]] = {}  # track id → the tracks folded into it (and itself)
-        self._last_dets: Any = None
-        self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
-        self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
+        self._last_sure = np.zeros(0, bool)  # which of the latest detections guided the segments (the preparer's)
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -172,7 +166,7 @@ class MapStep:
         return self.preparer.prepare(frame)
 
     def consume(self, prepared: PreparedFrame) -> FrameOutput:
-        """Guide, track, lift and integrate a frame :meth:`prepare` made ready."""
+        """Track, lift (the preparer made each mask's voxels) and integrate a frame :meth:`prepare` made ready."""
         from daaam_cli.artifacts.map_tables import encode_mask
 
         frame, valid, segments, dets = prepared.frame, prepared.valid_px, prepared.segments, prepared.dets
@@ -182,23 +176,9 @@ class MapStep:
             self.timings_ms[name].append(seconds * 1e3)
         if valid == 0:
             self.frames_without_depth += 1
-        t = time.perf_counter()
-        if prepared.guided:
-            if dets is not None:
-                self._last_dets = dets
-                self._last_sure = sure_detections(dets.boxes_xyxy, dets.class_ids, dets.scores,
-                                                  self._sure_boxes, self.cfg.detector)
-                self._sure_boxes = (dets.boxes_xyxy[self._last_sure], dets.class_ids[self._last_sure])
-                self.guide_counts["frames"] += 1
-            # between detector frames the latest boxes still guide the segments (a few pixels off at
-            # most), so a carved or split object is segmented alike in every frame and tracked as one
-            guide, sure = self._last_dets, self._last_sure
-            if guide is not None and sure.any():
-                segments, counts = guide_segments(segments, frame.rgb, guide.boxes_xyxy[sure], guide.class_ids[sure],
-                                                  self.cfg.detector, frame.depth_m if self._seed_segments else None)
-                for k, v in counts.items():
-                    self.guide_counts[k] += v
-            self.timings_ms["detect"][-1] += (time.perf_counter() - t) * 1e3
+        self._last_sure = prepared.sure
+        for k, v in prepared.guide_counts.items():
+            self.guide_counts[k] += v
         t = time.perf_counter()
         tracked = self.tracker.step(frame, segments)
         self._fold_duplicates()
@@ -210,14 +190,17 @@ class MapStep:
         for ts in tracked:
             seg = ts.segment
             x0, y0, x1, y1 = (int(v) for v in seg.box_xyxy)  # x1, y1 exclusive: as inclusive, one spare pixel
-            obs = self.lifter.add(frame.index, frame.stamp_ns, ts.track_id, seg.mask, frame, (x0, y0, x1, y1))
+            obs = self.lifter.add(frame.index, frame.stamp_ns, ts.track_id, seg.mask, frame, (x0, y0, x1, y1),
+                                  lifted=seg.lifted)
             box, png = encode_mask(seg.mask, seg.box_xyxy)
             rows.append(ObservationRow(frame.index, frame.stamp_ns, ts.track_id, seg.box_xyxy.astype(np.float32),
                                        int(seg.area_px), float(seg.score), np.asarray(obs.centroid_xyz), box, png,
                                        -1 if seg.gt_id is None else int(seg.gt_id)))
             exclude |= seg.mask
         self.rows.extend(rows)
-        t = self._tick("lift", t)
+        now = time.perf_counter()
+        self.timings_ms["lift"][-1] += (now - t) * 1e3  # after the preparer's part (the masks' voxels)
+        t = now
         integrate = valid and self._count % max(1, self.cfg.integrate_stride) == 0
         if integrate:
             self.background.integrate(frame, exclude)

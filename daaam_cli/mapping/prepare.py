@@ -1,9 +1,10 @@
 """The map step's per-frame work that needs nothing of the tracks, and where it runs.
 
 :class:`FramePreparer` segments a frame (in frame order: a segmenter may keep a floor
-estimate), runs the detector on every n-th frame and makes the depth view kept for
-visibility; :class:`~daaam_cli.mapping.pipeline.MapStep` does the rest (guiding, tracking,
-lifting, integration). :func:`prepared_frames` runs the preparer in the calling thread or, with
+estimate), runs the detector on every n-th frame, lets the boxes guide the segments, lifts each
+segment's mask to world voxels and makes the depth view kept for visibility;
+:class:`~daaam_cli.mapping.pipeline.MapStep` does the rest (tracking, adding the voxels to the
+tracks, integration). :func:`prepared_frames` runs the preparer in the calling thread or, with
 two workers, in a child process that works ahead of the caller: the geometric segmenter is
 mostly Python, so a thread would only contend for the GIL, while a process gives it a core of
 its own. Frames go to the child and segments come back in the same order, so every result is
@@ -19,13 +20,15 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
+from daaam_cli.mapping.detections import guide_segments, sure_detections
 from daaam_cli.mapping.frame_ring import FrameReader, FrameRing
+from daaam_cli.mapping.lift_mask import lift_mask
 from daaam_cli.mapping.segment import Segment, make_segmenter
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.views import DepthView, make_view
@@ -46,10 +49,26 @@ class PreparedFrame:
     detector_classes: tuple[str, ...]
     floor_height_m: float | None  # the segmenter's running floor estimate, when it keeps one
     segmenter_up: tuple[float, ...] | None  # the segmenter's up direction, when it knows one
+    sure: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # which of the latest boxes guided
+    guide_counts: dict[str, int] = field(default_factory=dict)  # this frame's "frames", "split", "carved", "seeded"
+
+
+def tracker_association(cfg: MapConfig) -> str:
+    """``map.tracker.association`` with ``auto`` resolved (ground truth for the oracle segmenter)."""
+    association = cfg.tracker.association
+    if association == "auto":
+        association = "ground_truth" if cfg.segmenter.name == "oracle" else "botsort"
+    return association
 
 
 class FramePreparer:
-    """Segmenter and detector of a map step, with the frame counter the detector's rhythm uses."""
+    """Segmenter and detector of a map step, with the frame counter the detector's rhythm uses.
+
+    It also does the rest of a frame's work that needs nothing of the tracks: the detection boxes
+    guide the segments (split, carve, seed; the latest boxes between detector frames), and every
+    segment's mask is lifted to world voxels (:func:`~daaam_cli.mapping.lift_mask.lift_mask`, kept
+    in ``Segment.lifted``), so with two workers the map's main process only tracks and integrates.
+    """
 
     def __init__(self, cfg: MapConfig, up_world: tuple[float, ...] | None = None) -> None:
         import cv2
@@ -64,6 +83,11 @@ class FramePreparer:
         if cfg.detector.every_n_frames > 0:  # loaded with the first frame that has segments (nothing to guide before)
             self.detector_status = {"ran": False, "reason": "no frame had segments"}
         self._count = 0
+        # ground-truth segments are the whole truth: a seeded segment would have no ground-truth id
+        self._seed_segments = tracker_association(cfg) != "ground_truth"
+        self._last_dets: Any = None
+        self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
+        self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
 
     def prepare(self, frame: RGBDFrame, detect: Callable[[np.ndarray], Any] | None = None) -> PreparedFrame:
         """``frame`` prepared. ``detect`` (rgb → (detections, seconds)), when given, runs this
@@ -85,12 +109,40 @@ class FramePreparer:
             if self._detects(self._count):
                 dets, detect_s = (detect or self._timed_detect)(frame.rgb)
                 ticks["detect"] += detect_s  # the detection's own time, not a wait for it
+            t = time.perf_counter()
+            segments, counts = self._guide(frame, segments, dets)
+            ticks["detect"] += time.perf_counter() - t
+        else:
+            counts = {}
         self._count += 1
+        t = time.perf_counter()
+        for seg in segments:
+            x0, y0, x1, y1 = (int(v) for v in seg.box_xyxy)  # x1, y1 exclusive: as inclusive, one spare pixel
+            seg.lifted = lift_mask(self.cfg.lift, seg.mask, frame, (x0, y0, x1, y1))
+        ticks["lift"] = time.perf_counter() - t
         up = getattr(self.segmenter, "up_world", None)
         return PreparedFrame(frame, valid, segments, guided, dets, make_view(frame), ticks, dict(self.detector_status),
                              tuple(self.detector.classes) if self.detector is not None else (),
                              getattr(self.segmenter, "floor_height_m", None),
-                             None if up is None else tuple(float(v) for v in up))
+                             None if up is None else tuple(float(v) for v in up), self._last_sure.copy(), counts)
+
+    def _guide(self, frame: RGBDFrame, segments: list[Segment], dets: Any) -> tuple[list[Segment], dict[str, int]]:
+        """The segments guided by the sure detection boxes: this frame's when the detector ran on
+        it, else the latest (a few pixels off at most), so a carved or split object is segmented
+        alike in every frame and tracked as one."""
+        counts = {"frames": 0}
+        if dets is not None:
+            self._last_dets = dets
+            self._last_sure = sure_detections(dets.boxes_xyxy, dets.class_ids, dets.scores, self._sure_boxes,
+                                              self.cfg.detector)
+            self._sure_boxes = (dets.boxes_xyxy[self._last_sure], dets.class_ids[self._last_sure])
+            counts["frames"] = 1
+        guide, sure = self._last_dets, self._last_sure
+        if guide is not None and sure.any():
+            segments, more = guide_segments(segments, frame.rgb, guide.boxes_xyxy[sure], guide.class_ids[sure],
+                                            self.cfg.detector, frame.depth_m if self._seed_segments else None)
+            counts.update(more)
+        return segments, counts
 
     def _detects(self, count: int) -> bool:
         return count % self.cfg.detector.every_n_frames == 0
@@ -191,11 +243,11 @@ def _pack(prepared: PreparedFrame) -> tuple[Any, ...]:
         segments.append((np.ascontiguousarray(crop), s.mask.shape, (x0, y0), replace(s, mask=None)))
     return (prepared.frame.index, prepared.valid_px, segments, prepared.guided, prepared.dets, prepared.view,
             prepared.ticks_s, prepared.detector_status, prepared.detector_classes, prepared.floor_height_m,
-            prepared.segmenter_up)
+            prepared.segmenter_up, prepared.sure, prepared.guide_counts)
 
 
 def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
-    index, valid, segments, guided, dets, view, ticks, status, classes, floor_h, up = packed
+    index, valid, segments, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts = packed
     if index != frame.index:
         raise AssertionError(f"prepared frame {index} arrived for frame {frame.index}")  # a bug, never input
     full = []
@@ -203,7 +255,7 @@ def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
         mask = np.zeros(shape, bool)
         mask[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
         full.append(replace(seg, mask=mask))
-    return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up)
+    return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts)
 
 
 def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, outbox: Any,

@@ -36,6 +36,7 @@ class Segment:
     area_px: int
     class_hint: str | None = None
     gt_id: int | None = None
+    lifted: Any = None  # the mask lifted to world voxels (mapping.lift_mask.LiftedMask), once prepared
 
     @classmethod
     def from_mask(cls, mask: np.ndarray, score: float, class_hint: str | None = None,

@@ -1,6 +1,6 @@
-"""Configuration of the map stage's front end: segmentation and tracking (paper §3A).
+"""Configuration of the map stage's front end: segmentation, tracking and lifting (paper §3A).
 
-Both dataclasses are self-contained with defaults; the map stage composes them into its
+The dataclasses are self-contained with defaults; the map stage composes them into its
 ``MapConfig``. Pixel quantities are given for a 640×480 image and scaled with the image
 area (``*_px``) at run time.
 """
@@ -114,3 +114,78 @@ class TrackerConfig:
         "is treated as occluded and not matched in that frame."))
     track_points: int = field(default=300, metadata=doc(
         "3D points kept per track (world frame) to warp its mask into the next camera."))
+
+
+@dataclass
+class LiftConfig:
+    """How masks are lifted to world-frame fragments."""
+
+    voxel_size_m: float = field(default=0.02, metadata=doc(
+        "Voxel size of each fragment's point set (one averaged point per voxel), metres."))
+    max_points_per_fragment: int = field(default=20000, metadata=doc(
+        "Cap on the points kept per fragment (evenly subsampled at finalize; while mapping the "
+        "store keeps at most 4x this many voxels, dropping the least recently seen)."))
+    spill_retired_tracks: bool = field(default=True, metadata=doc(
+        "Keep the geometry of tracks the tracker retired on disk (RUN/map/.spill) until the end of the map "
+        "stage, so memory does not grow with every track of a long recording; false keeps it in memory."))
+    max_pixels_per_observation: int = field(default=4000, metadata=doc(
+        "Masks with more valid-depth pixels are evenly subsampled to this many before lifting."))
+    min_valid_pixels: int = field(default=20, metadata=doc(
+        "An observation with fewer valid-depth mask pixels gets no 3D centroid (NaN)."))
+    depth_min_m: float = field(default=0.1, metadata=doc("Depth readings below this are ignored, metres."))
+    depth_max_m: float = field(default=6.0, metadata=doc("Depth readings beyond this are ignored, metres."))
+    depth_band_rel: float = field(default=0.25, metadata=doc(
+        "Depth outlier rejection: mask pixels whose depth differs from the mask's median depth by "
+        "more than a band are dropped (mask edges that bleed onto the background). The band is "
+        "the mask's lateral size in metres (its box's longer side × median depth / fx: objects "
+        "are about as deep as they are wide), capped at this fraction of the median depth and "
+        "at least depth_band_min_m."))
+    depth_band_min_m: float = field(default=0.15, metadata=doc("Lower bound of the depth band, metres."))
+    depth_gap_m: float = field(default=0.1, metadata=doc(
+        "Depth outlier rejection, second rule: the mask's depths, sorted, are cut at the first gap "
+        "wider than this (or depth_gap_rel × median depth) on either side of the median, which "
+        "separates the object from background seen past its silhouette."))
+    depth_gap_rel: float = field(default=0.05, metadata=doc("Relative part of the depth gap (× median depth)."))
+    min_obs: int = field(default=8, metadata=doc(
+        "Tracks with fewer observations are not turned into fragments (min_obs_per_track)."))
+    dynamic_threshold_m: float = field(default=1.0, metadata=doc(
+        "A fragment whose centre moves farther than this is dynamic and keeps a trajectory. The "
+        "move is the largest distance between smoothed per-observation centroids minus the "
+        "object's size (the median over observations of the largest side of the observed points' "
+        "5-95 % box): the centroid of the visible surface of a static object shifts by up to its "
+        "size as the viewpoint changes (a 1.2 m table seen from both ends: 0.9-1.1 m)."))
+    motion_check: bool = field(default=True, metadata=doc(
+        "Confirm a dynamic fragment by looking through the space it left: the surface points of "
+        "its earlier positions are projected into the frames taken once it had arrived at its final "
+        "position (and after each point was last observed); it stays dynamic unless those frames "
+        "mostly still see a surface there (a long counter "
+        "seen piece by piece has a travelling centroid too, but its surface never goes away)."))
+    motion_min_through: float = field(default=0.2, metadata=doc(
+        "Motion check: the fraction of votes that must see through the left-behind points "
+        "(7-Scenes false alarms: 0.01-0.10; a moved sim box: 0.76)."))
+    motion_min_votes: int = field(default=50, metadata=doc(
+        "Motion check: fewer votes (the old position was not looked at again) leave the fragment "
+        "dynamic."))
+    motion_through_margin_m: float = field(default=0.1, metadata=doc(
+        "Motion check: a return farther than this beyond a left-behind point sees through it, metres."))
+    motion_consistent_margin_m: float = field(default=0.05, metadata=doc(
+        "Motion check: a return within this of a left-behind point sees it still there, metres "
+        "(tight, so the table top behind an object taken off it does not count)."))
+    motion_sample_points: int = field(default=400, metadata=doc(
+        "Motion check: left-behind points tested (evenly subsampled)."))
+    absence_min_share: float = field(default=0.7, metadata=doc(
+        "Absence (a static fragment's place seen empty, the placements' absent_since_s): the first frame, at "
+        "least a second after the fragment was last observed, in which at least this share of its voting "
+        "surface points are seen through (the margins of the motion check); 0 turns it off."))
+    absence_min_votes: int = field(default=10, metadata=doc(
+        "Absence: ... and at least this many of its points see through (a glance at the place's edge does not count)."))
+    absence_sample_points: int = field(default=48, metadata=doc(
+        "Absence: surface points tested per fragment (evenly subsampled)."))
+    absence_every_s: float = field(default=0.5, metadata=doc(
+        "Absence: frames are tested at most this often (seconds): the time of absence is known to this resolution."))
+    smoothing_window: int = field(default=5, metadata=doc(
+        "Running-median window (observations) applied to the per-observation centroids before "
+        "the dynamic test."))
+    bbox_percentiles: tuple[float, float] = field(default=(2.0, 98.0), metadata=doc(
+        "Percentiles of the fragment points that bound its robust bounding box (the box is then "
+        "widened by the share the percentiles cut from a uniformly sampled side, 2 % + 2 %)."))

@@ -10,15 +10,12 @@ frame and the lift config alone, so the map's prepare process does it for every 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from daaam_cli.core.camera import backproject_pixels
 from daaam_cli.core.types import RGBDFrame
-
-if TYPE_CHECKING:
-    from daaam_cli.mapping.lift import LiftConfig
+from daaam_cli.mapping.config import LiftConfig
 
 _KEY_OFFSET = 1 << 20  # voxel indices in [-2^20, 2^20) per axis: ±21 km at 2 cm
 _KEY_MASK = (1 << 21) - 1

@@ -141,25 +141,3 @@ def test_stream_detects_ahead_in_a_thread_and_gives_what_prepare_gives(frames, m
     assert [p.dets is not None for p in streamed] == [False, False] + [i % 2 == 0 for i in range(len(frames))]
     assert made[0].calls and [m for m, _ in made[0].calls] == [m for m, _ in made[1].calls]  # same frames, same order
     assert {name for _, name in made[1].calls} == {"daaam-map-detect_0"}  # one thread of its own
-
-
-def test_masks_the_preparer_left_unlifted_are_lifted_by_the_map_step_alike(frames):
-    """The prepare process lifts a frame's masks only while the main process has frames waiting;
-    the map step lifts the others itself, and the observations are the same either way."""
-    from daaam_cli.mapping.pipeline import MapStep
-
-    cfg = MapConfig()
-    lifted, left = MapStep(cfg), MapStep(cfg)
-    segments = 0
-    for k, frame in enumerate(frames):
-        a = lifted.prepare(frame)
-        b = left.preparer.prepare(frame, lift=k % 2 == 0)  # every other frame left to the step
-        assert all(s.lifted is not None for s in a.segments)
-        assert all((s.lifted is None) == (k % 2 == 1) for s in b.segments)
-        segments += len(b.segments)
-        ra, rb = lifted.consume(a).rows, left.consume(b).rows
-        assert [(r.track_id, r.area_px, r.mask_png) for r in ra] == [(r.track_id, r.area_px, r.mask_png) for r in rb]
-        assert all(np.array_equal(x.centroid_xyz, y.centroid_xyz, equal_nan=True) for x, y in zip(ra, rb, strict=True))
-    fa, fb = lifted.finish().fragments, left.finish().fragments
-    assert segments >= len(frames) and len(fa) == len(fb) > 0
-    assert all(np.array_equal(x.points_xyz, y.points_xyz) for x, y in zip(fa, fb, strict=True))

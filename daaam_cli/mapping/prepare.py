@@ -21,7 +21,6 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -69,8 +68,6 @@ class FramePreparer:
     guide the segments (split, carve, seed; the latest boxes between detector frames), and every
     segment's mask is lifted to world voxels (:func:`~daaam_cli.mapping.lift_mask.lift_mask`, kept
     in ``Segment.lifted``), so with two workers the map's main process only tracks and integrates.
-    In the child process a frame's masks are lifted only while the main process has prepared
-    frames waiting (it is the slower one); otherwise the main process lifts them itself.
     """
 
     def __init__(self, cfg: MapConfig, up_world: tuple[float, ...] | None = None) -> None:
@@ -92,12 +89,9 @@ class FramePreparer:
         self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
         self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
 
-    def prepare(self, frame: RGBDFrame, detect: Callable[[np.ndarray], Any] | None = None,
-                lift: bool = True) -> PreparedFrame:
+    def prepare(self, frame: RGBDFrame, detect: Callable[[np.ndarray], Any] | None = None) -> PreparedFrame:
         """``frame`` prepared. ``detect`` (rgb → (detections, seconds)), when given, runs this
-        frame's detection instead of the detector in this thread (see :meth:`stream`). ``lift``
-        False leaves the masks to be lifted by the caller (``Segment.lifted`` None): where a mask
-        is lifted does not change what it gives."""
+        frame's detection instead of the detector in this thread (see :meth:`stream`)."""
         t = time.perf_counter()
         ticks: dict[str, float] = {}
         valid = int(np.count_nonzero(frame.depth_m > 0))
@@ -122,7 +116,7 @@ class FramePreparer:
             counts = {}
         self._count += 1
         t = time.perf_counter()
-        for seg in segments if lift else ():
+        for seg in segments:
             x0, y0, x1, y1 = (int(v) for v in seg.box_xyxy)  # x1, y1 exclusive: as inclusive, one spare pixel
             seg.lifted = lift_mask(self.cfg.lift, seg.mask, frame, (x0, y0, x1, y1))
         ticks["lift"] = time.perf_counter() - t
@@ -157,15 +151,12 @@ class FramePreparer:
         t = time.perf_counter()
         return self.detector.detect(rgb), time.perf_counter() - t
 
-    def stream(self, frames: Iterable[RGBDFrame], ahead: int = 2,
-               lift_now: Callable[[], bool] | None = None) -> Iterator[PreparedFrame]:
+    def stream(self, frames: Iterable[RGBDFrame], ahead: int = 2) -> Iterator[PreparedFrame]:
         """:meth:`prepare` of every frame, in order, with each detection run in a thread of its
         own up to ``ahead`` frames before its frame is segmented: cv2's forward pass releases
         the GIL, so in the map's prepare process it overlaps the (mostly Python) segmenter and
         the process gets what the other one leaves of the second core. The results are
-        :meth:`prepare`'s (one detector, used by that thread alone, in frame order).
-        ``lift_now()``, asked before each frame, says whether this frame's masks are lifted here
-        (default: always)."""
+        :meth:`prepare`'s (one detector, used by that thread alone, in frame order)."""
         from concurrent.futures import ThreadPoolExecutor
 
         pool = ThreadPoolExecutor(1, thread_name_prefix="daaam-map-detect")
@@ -183,8 +174,7 @@ class FramePreparer:
                             item[1] = pool.submit(self._timed_detect, item[0].rgb)
                 frame, future = pending.popleft()
                 yield self.prepare(frame, (lambda _rgb, f=future: f.result()) if future is not None
-                                   else (lambda rgb: pool.submit(self._timed_detect, rgb).result()),
-                                   lift=lift_now is None or lift_now())
+                                   else (lambda rgb: pool.submit(self._timed_detect, rgb).result()))
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -268,30 +258,19 @@ def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
     return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts)
 
 
-def _caller_has_work(outbox: Any) -> bool:
-    """Whether the caller has prepared frames waiting: then it is the slower process and this one
-    lifts the masks too, else it leaves them to the caller (on the demo the caller is the slower,
-    on 7-Scenes, whose masks are large, the child; the results are the same either way)."""
-    try:
-        return outbox.qsize() > 0
-    except NotImplementedError:  # (macOS): always here
-        return True
-
-
 def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, outbox: Any,
                 source: FrameFile | None) -> None:
-    lift_now = partial(_caller_has_work, outbox)
     try:
         preparer = FramePreparer(cfg, up_world)
         if source is not None:  # decode here too: the caller reads its own copy (cheaper than sending it)
-            for prepared in preparer.stream(source.frames(), lift_now=lift_now):
+            for prepared in preparer.stream(source.frames()):
                 outbox.put(_pack(prepared))
         else:
             # frames fed live (the realtime runner, `daaam run` mapping while it ingests) are not
             # waited for: each frame's detection overlaps its own segmentation only
             reader = FrameReader()
             try:
-                for prepared in preparer.stream(map(reader.unpack, iter(inbox.get, None)), ahead=0, lift_now=lift_now):
+                for prepared in preparer.stream(map(reader.unpack, iter(inbox.get, None)), ahead=0):
                     outbox.put(_pack(prepared))
             finally:
                 reader.close()

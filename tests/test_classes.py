@@ -10,6 +10,7 @@ import pytest
 
 from daaam_cli.core.classes import (
     ClassVoteParams,
+    classes_conflict,
     embedding_text,
     fragment_classes,
     mask_votes,
@@ -167,6 +168,24 @@ def test_confident_different_classes_never_merge_and_the_same_class_helps():
     assert merged[0].class_score == pytest.approx(1.0)
     b2.class_weights = {}
     assert len(reconcile([a, b2], class_params=cp)) == 2  # without the shared class it stays apart
+
+
+def test_an_outvoted_class_does_not_block_a_merge():
+    """The detector named one object two ways (a chair's back, seen alone from behind, once called a
+    refrigerator): votes that one class outvotes four to one do not keep two looks apart; a chair beside a
+    table, both well named, still conflict."""
+    cp = ClassVoteParams()
+    assert not classes_conflict({"chair": 15.7}, {"refrigerator": 0.83}, cp)
+    assert not classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, cp)  # 4.9 of 6.0 votes: 82 %
+    assert classes_conflict({"chair": 5.0}, {"dining table": 10.0}, cp)
+    assert classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, ClassVoteParams(conflict_outvoted_share=1.0))
+    f = np.array([1.0, 0.0, 0.0])
+    a = _record(0, [0, 0, 0.5], [0.4, 0.4, 0.8], [0, 1, 2], f, {"chair": 15.7})
+    b = _record(1, [0.02, 0, 0.5], [0.4, 0.4, 0.8], [50, 51], f, {"refrigerator": 0.83})
+    merged = reconcile([a, b], class_params=cp)
+    assert len(merged) == 1 and merged[0].class_name == "chair"
+    b.class_weights = {"refrigerator": 8.0}  # both well named: two objects
+    assert len(reconcile([a, b], class_params=cp)) == 2
 
 
 def test_merges_compare_class_free_features():

@@ -152,6 +152,27 @@ def test_part_of_joins_a_clean_track_to_its_leaky_twin_whatever_the_leak_s_colou
     assert len(reconcile([clean, leaky], ReconcileParams(part_duplicate_min_share=0.0, twin_min_overlap=0.0))) == 2
 
 
+def test_a_second_look_joins_an_object_whose_part_was_seen_with_it():
+    # A cabinet seen from the front (frames 0-9), its top tracked on its own later (frames 20-29, a part
+    # of the cabinet), and a second look at the cabinet from the side in those frames, whose shade of blue
+    # is not the front's (no twin). The top and the second look were seen together, but the top's points
+    # lie on the second look: one surface, not two objects in one view, so all three are the cabinet.
+    front = np.vstack([_box_points([0, 0, 0], [0.6, 0.02, 0.9]), _box_points([0, 0, 0.88], [0.6, 0.45, 0.9])])
+    top = _box_points([0.05, 0.05, 0.88], [0.55, 0.4, 0.9])
+    side = np.vstack([_box_points([0.58, 0, 0], [0.6, 0.45, 0.9]), _box_points([0, 0, 0.88], [0.6, 0.45, 0.9])])
+    frags = [_pfrag(0, front, range(10), [1, 0, 0], [40, 60, 200]),
+             _pfrag(1, top, range(20, 30), [0.95, 0.2, 0], [40, 61, 200], t0=20.0),
+             _pfrag(2, side, range(20, 30), [0.97, 0.1, 0], [40, 80, 200], t0=20.0)]
+    out = reconcile(frags)
+    assert len(out) == 1 and sorted(out[0].fragment_ids) == [0, 1, 2]
+    # the same, but the part seen with the second look is a leg the second look does not cover: two objects
+    # in one view, so the second look stays apart
+    leg = _box_points([0, 0, 0], [0.04, 0.04, 0.3])
+    frags[1] = _pfrag(1, np.vstack([leg, front[:40]]), range(20, 30), [0.95, 0.2, 0], [40, 61, 200], t0=20.0)
+    out = reconcile(frags)
+    assert sorted(sorted(o.fragment_ids) for o in out) == [[0, 1], [2]]
+
+
 def test_part_of_needs_points_and_skips_dynamic():
     table = _box_points([0, 0, 0.72], [1.0, 0.6, 0.75])
     top = _box_points([0.1, 0.1, 0.72], [0.9, 0.5, 0.75])

@@ -38,6 +38,10 @@ class ClassVoteParams:
     conflict_min_support: float = field(default=0.6, metadata=doc(
         "Two fragments whose votes name different classes never merge when both classes have at least this "
         "summed weight (confident: about two good detections each); weaker disagreements do not block a merge."))
+    conflict_outvoted_share: float = field(default=0.8, metadata=doc(
+        "... unless, their votes taken together, one class holds at least this share: the other is outvoted, "
+        "the detector's slip on one object seen from another side (a chair's back once called a refrigerator "
+        "beside 19 votes for chair), not a second object (1: never outvoted)."))
 
 
 @dataclass(frozen=True)
@@ -135,13 +139,20 @@ def resolve_class(weights: Mapping[Any, float], params: ClassVoteParams) -> tupl
 
 
 def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: ClassVoteParams | None) -> bool:
-    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)."""
+    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)
+    and neither outvoted by the other (``conflict_outvoted_share`` of the votes of both together)."""
     if cp is None:
         return False
     ca, cb = resolve_class(wa, cp), resolve_class(wb, cp)
     if ca is None or cb is None or ca[0] == cb[0]:
         return False
-    return min(wa[ca[0]], wb[cb[0]]) >= cp.conflict_min_support
+    if min(wa[ca[0]], wb[cb[0]]) < cp.conflict_min_support:
+        return False
+    together: dict[Any, float] = dict(wa)
+    for c, w in wb.items():
+        together[c] = together.get(c, 0.0) + w
+    total = float(sum(together.values()))
+    return cp.conflict_outvoted_share >= 1.0 or max(together.values()) < cp.conflict_outvoted_share * total
 
 
 def mean_chromaticity(rgb: np.ndarray) -> np.ndarray | None:

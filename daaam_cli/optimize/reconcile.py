@@ -24,7 +24,11 @@ its base near the top) stay apart. Part-of groups then enter the merging below a
 fragment each.
 
 Merging is agglomerative, best pair first, and the cannot-link constraint is checked on
-whole groups, so a chain of pairwise merges never joins two co-visible fragments. A
+whole groups, so a chain of pairwise merges never joins two co-visible fragments. Two
+fragments seen together whose points lie on one another (``part_min_attached_fraction`` of
+either one's within ``part_attach_distance_m`` of the other's) are not two objects in one
+view: a cabinet's top, tracked on its own and joined to the cabinet as a part, was seen with
+a second look at the cabinet from its side, and does not keep that look apart. A
 merged object keeps every fragment's description with its time interval (the history),
 the union of the observation timelines, and the trajectory of dynamic fragments; its centre
 and feature are the fragments' weighted by surface (points), its current description the
@@ -40,7 +44,10 @@ ones were. Two look-alike objects side by side do not share points, and an objec
 leaves its old fragment where it was.
 
 Classes (the detector's votes, :mod:`daaam_cli.core.classes`): two fragments or groups
-whose votes name different classes never merge, by any of the merges above; when they name
+whose votes name different classes never merge, by any of the merges above, unless one class
+is outvoted (``conflict_outvoted_share`` of both sets of votes together go to the other: the
+detector called a chair's back, seen alone, a refrigerator once beside 19 votes for chair);
+when they name
 the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
 cup across a gap in time are described differently, but both are cups). An object's class
 is the class its fragments' summed votes name. The merge tests compare descriptions twice,
@@ -631,12 +638,27 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         if score is not None and not np.intersect1d(fragments[i].frames, fragments[j].frames).size:
             heapq.heappush(heap, (-score, i, j))
 
+    def on_one_another(a: int, b: int) -> bool:  # one's points lie on the other's: one surface, or a part
+        if fragments[a].points_xyz is None or fragments[b].points_xyz is None:
+            return False
+        if not (len(fragments[a].points_xyz) and len(fragments[b].points_xyz)):
+            return False
+        least = p.part_min_attached_fraction
+        return least > 0 and (sets.share_near(a, b, p.part_attach_distance_m, at_least=least) >= least
+                              or sets.share_near(b, a, p.part_attach_distance_m, at_least=least) >= least)
+
+    def seen_together(ri: int, rj: int) -> bool:  # two objects in one view; fragments on one another excepted
+        if not np.intersect1d(frames[ri], frames[rj]).size:
+            return False
+        return any(np.intersect1d(fragments[a].frames, fragments[b].frames).size and not on_one_another(a, b)
+                   for a in members[ri] for b in members[rj])
+
     while heap:
         _, i, j = heapq.heappop(heap)
         ri, rj = find(i), find(j)
         if ri == rj:
             continue
-        if np.intersect1d(frames[ri], frames[rj]).size or conflict(ri, rj):  # group-level cannot-link
+        if conflict(ri, rj) or seen_together(ri, rj):  # group-level cannot-link
             continue
         join(rj, ri)
 

@@ -175,10 +175,13 @@ def test_an_outvoted_class_does_not_block_a_merge():
     refrigerator): votes that one class outvotes four to one do not keep two looks apart; a chair beside a
     table, both well named, still conflict."""
     cp = ClassVoteParams()
-    assert not classes_conflict({"chair": 15.7}, {"refrigerator": 0.83}, cp)
-    assert not classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, cp)  # 4.9 of 6.0 votes: 82 %
-    assert classes_conflict({"chair": 5.0}, {"dining table": 10.0}, cp)
-    assert classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, ClassVoteParams(conflict_outvoted_share=1.0))
+    assert not classes_conflict({"chair": 15.7}, {"refrigerator": 0.83}, cp, alike=True)
+    assert not classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, cp, alike=True)  # 4.9 of 6.0 votes: 82 %
+    assert classes_conflict({"chair": 5.0}, {"dining table": 10.0}, cp, alike=True)
+    assert classes_conflict({"chair": 1.1}, {"refrigerator": 4.9}, ClassVoteParams(conflict_outvoted_share=1.0),
+                            alike=True)
+    # a mug on a table is outvoted by the table's size alone: only things of a size are ever outvoted
+    assert classes_conflict({"cup": 6.5}, {"dining table": 123.0}, cp)
     f = np.array([1.0, 0.0, 0.0])
     a = _record(0, [0, 0, 0.5], [0.4, 0.4, 0.8], [0, 1, 2], f, {"chair": 15.7})
     b = _record(1, [0.02, 0, 0.5], [0.4, 0.4, 0.8], [50, 51], f, {"refrigerator": 0.83})
@@ -218,6 +221,9 @@ def test_part_of_merge_respects_classes():
 
     assert len(reconcile([rec(0, top, {}), rec(1, mug, {})], class_params=ClassVoteParams())) == 1
     objs = reconcile([rec(0, top, {"dining table": 2.0}), rec(1, mug, {"cup": 1.0})], class_params=ClassVoteParams())
+    assert sorted(o.class_name for o in objs) == ["cup", "dining table"]
+    # however many more votes the table has (it is larger: every view of it votes), the mug stays a mug
+    objs = reconcile([rec(0, top, {"dining table": 120.0}), rec(1, mug, {"cup": 1.0})], class_params=ClassVoteParams())
     assert sorted(o.class_name for o in objs) == ["cup", "dining table"]
 
 

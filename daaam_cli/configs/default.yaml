@@ -630,9 +630,11 @@ describe:
     # this summed weight (confident: about two good detections each); weaker disagreements do not
     # block a merge.
     conflict_min_support: 0.6
-    # ... unless, their votes taken together, one class holds at least this share: the other is
-    # outvoted, the detector's slip on one object seen from another side (a chair's back once called a
-    # refrigerator beside 19 votes for chair), not a second object (1: never outvoted).
+    # ... unless the two are of a size and in one place (merged as twins or revisits) and, their votes
+    # taken together, one class holds at least this share: the other is outvoted, the detector's slip
+    # on one object seen from another side (a cabinet called a chair once beside five votes for
+    # refrigerator), not a second object. A mug on a table is outvoted by the table's size alone, so
+    # parts never are (1: never outvoted).
     conflict_outvoted_share: 0.8
   # Views described per place; its description is the majority vote over them.
   place_views: 3

@@ -39,9 +39,10 @@ class ClassVoteParams:
         "Two fragments whose votes name different classes never merge when both classes have at least this "
         "summed weight (confident: about two good detections each); weaker disagreements do not block a merge."))
     conflict_outvoted_share: float = field(default=0.8, metadata=doc(
-        "... unless, their votes taken together, one class holds at least this share: the other is outvoted, "
-        "the detector's slip on one object seen from another side (a chair's back once called a refrigerator "
-        "beside 19 votes for chair), not a second object (1: never outvoted)."))
+        "... unless the two are of a size and in one place (merged as twins or revisits) and, their votes taken "
+        "together, one class holds at least this share: the other is outvoted, the detector's slip on one object "
+        "seen from another side (a cabinet called a chair once beside five votes for refrigerator), not a second "
+        "object. A mug on a table is outvoted by the table's size alone, so parts never are (1: never outvoted)."))
 
 
 @dataclass(frozen=True)
@@ -138,9 +139,12 @@ def resolve_class(weights: Mapping[Any, float], params: ClassVoteParams) -> tupl
     return cid, best / total
 
 
-def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: ClassVoteParams | None) -> bool:
-    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``)
-    and neither outvoted by the other (``conflict_outvoted_share`` of the votes of both together)."""
+def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: ClassVoteParams | None,
+                     alike: bool = False) -> bool:
+    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``).
+    For two ``alike`` things (of a size, in one place: two looks at one object, not a mug on the
+    table that outvotes it by its size alone) also neither outvoted by the other
+    (``conflict_outvoted_share`` of the votes of both together)."""
     if cp is None:
         return False
     ca, cb = resolve_class(wa, cp), resolve_class(wb, cp)
@@ -148,6 +152,8 @@ def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: Class
         return False
     if min(wa[ca[0]], wb[cb[0]]) < cp.conflict_min_support:
         return False
+    if not alike:
+        return True
     together: dict[Any, float] = dict(wa)
     for c, w in wb.items():
         together[c] = together.get(c, 0.0) + w

@@ -270,7 +270,7 @@ class MapStep:
         glimpse = n_obs < self.cfg.tracker.min_obs_per_track
 
         def conflicts(other: int) -> bool:
-            return other in self._glimpses or classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
+            return other in self._glimpses or classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS, alike=True)
 
         # the finished object of its surface first; failing that, a track that is not a glimpse takes in
         # a glimpse of its surface seen at other times (one seen alongside it is a leak of a segment, not
@@ -283,7 +283,7 @@ class MapStep:
             def unfit(other: int) -> bool:
                 if other in self._glimpses and not glimpse and not self._may_take_in(span, side, other):
                     return True
-                return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS)
+                return classes_conflict(mine, self._class_weights(other), _CLASS_PARAMS, alike=True)
 
             into = self.revisits.match(pts, rgb, conflicts=unfit)
         if into is None:
@@ -321,7 +321,7 @@ class MapStep:
         glimpse, against :meth:`_may_take_in`, or classes in conflict."""
         return (track == glimpse or track in self._glimpses
                 or not self._may_take_in(self.lifter.frame_span(track), self.revisits.largest_side(track), glimpse)
-                or classes_conflict(its_classes, self._class_weights(track), _CLASS_PARAMS))
+                or classes_conflict(its_classes, self._class_weights(track), _CLASS_PARAMS, alike=True))
 
     def _take_in_glimpses(self) -> None:
         """Glimpses that no track took in when it retired, offered once more to the finished tracks

@@ -11,7 +11,8 @@ surface tracked twice when, as for reconciliation's twins (``optimize.reconcile.
 - their sizes agree (``max_size_ratio``), their colours too (``max_chroma_diff``), the box of the
   two together stays within ``max_growth`` × the smaller one's largest side,
 - neither one moved (the dynamic test's displacement), and the detector's votes do not name
-  different classes.
+  different classes (unless one is outvoted, ``describe.classes.conflict_outvoted_share``: the
+  detector's slip on one object seen from another side).
 
 Glimpses (tracks too short to become fragments on their own) are indexed as well: when the
 robot first sees an object for half a second at the edge of the view and properly only minutes

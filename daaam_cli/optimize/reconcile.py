@@ -44,9 +44,11 @@ ones were. Two look-alike objects side by side do not share points, and an objec
 leaves its old fragment where it was.
 
 Classes (the detector's votes, :mod:`daaam_cli.core.classes`): two fragments or groups
-whose votes name different classes never merge, by any of the merges above, unless one class
-is outvoted (``conflict_outvoted_share`` of both sets of votes together go to the other: the
-detector called a chair's back, seen alone, a refrigerator once beside 19 votes for chair);
+whose votes name different classes never merge, by any of the merges above, unless they are
+of a size (the twin merge and the agglomerative merge, whose size tests hold) and one class is
+outvoted (``conflict_outvoted_share`` of both sets of votes together go to the other: the
+detector called a cabinet a chair from one side and a refrigerator five times from another);
+a part is never outvoted (a mug on a table is outvoted by the table's size alone);
 when they name
 the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
 cup across a gap in time are described differently, but both are cups). An object's class
@@ -274,7 +276,7 @@ def _compatible(a: FragmentRecord, b: FragmentRecord, p: ReconcileParams,
         return None
     if a.feature is None or b.feature is None:
         return None
-    if classes_conflict(a.class_weights, b.class_weights, cp):
+    if classes_conflict(a.class_weights, b.class_weights, cp, alike=True):  # of a size: the size test below
         return None
     ca, cb = class_name_of(a.class_weights, cp), class_name_of(b.class_weights, cp)
     same_class = ca is not None and cb is not None and ca[0] == cb[0]
@@ -471,15 +473,15 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
             ca, cb = chroma[a], chroma[b]
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.twin_max_chroma_diff:
                 continue
-            if _class_conflict(fa, fb, cp) or (skip is not None and skip(a, b)):
+            if _class_conflict(fa, fb, cp, alike=True) or (skip is not None and skip(a, b)):
                 continue
             small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
             if shares(small, large, p.twin_min_overlap) and shares(large, small, p.twin_min_overlap_larger):
                 yield a, b
 
 
-def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None) -> bool:
-    return classes_conflict(a.class_weights, b.class_weights, cp)
+def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None, alike: bool = False) -> bool:
+    return classes_conflict(a.class_weights, b.class_weights, cp, alike)
 
 
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
@@ -590,8 +592,8 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {i: (f.bbox_min_xyz, f.bbox_max_xyz)
                                                        for i, f in enumerate(fragments)}
 
-    def conflict(ra: int, rb: int) -> bool:  # the groups' summed votes name different classes
-        return classes_conflict(weights[ra], weights[rb], class_params)
+    def conflict(ra: int, rb: int, alike: bool = False) -> bool:  # the groups' summed votes name different classes
+        return classes_conflict(weights[ra], weights[rb], class_params, alike)
 
     def join(child: int, root: int) -> None:
         parent[child] = root
@@ -623,7 +625,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     # one surface tracked twice: co-visibility allowed; pairs already one group are not compared
     for a, b in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b), sets=sets):
         ra, rb = find(a), find(b)
-        if ra == rb or conflict(ra, rb):
+        if ra == rb or conflict(ra, rb, alike=True):
             continue
         (amin, amax), (bmin, bmax) = boxes[ra], boxes[rb]
         smaller = min(float((amax - amin).max()), float((bmax - bmin).max()))
@@ -658,7 +660,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         ri, rj = find(i), find(j)
         if ri == rj:
             continue
-        if conflict(ri, rj) or seen_together(ri, rj):  # group-level cannot-link
+        if conflict(ri, rj, alike=True) or seen_together(ri, rj):  # group-level cannot-link
             continue
         join(rj, ri)
 

@@ -190,3 +190,19 @@ def test_geometric_remembers_walls_and_drops_a_narrow_strip_of_one():
     off = make_segmenter(SegmenterConfig(wall_plane_tol_m=0.0), up_world=(0.0, 0.0, 1.0))
     off.segment(wide)
     assert strip_covered(off) > 0.5
+
+
+def test_geometric_does_not_remember_a_row_of_low_cabinet_fronts_as_a_wall():
+    """Cabinets side by side, their fronts in one plane 2.4 m wide and 0.9 m tall: background while
+    seen that wide, but no wall to remember, or every later view of one of them would drop it."""
+    from render_helpers import Box, TinyScene
+
+    scene = TinyScene([Box((3.25, y, 0.45), (0.5, 0.8, 0.9), (60, 60, 140), k)
+                       for k, y in ((3, -0.8), (4, 0.0), (5, 0.8))], walls=False)
+    wide = scene.render(look_at(np.array([0.0, 0.0, 1.3]), np.array([3.0, 0.0, 0.45])), index=0)
+    close = scene.render(look_at(np.array([2.0, 0.0, 1.2]), np.array([3.0, 0.0, 0.45])), index=1)
+    cabinet = close.extras["instance_ids"] == 4
+    seg = make_segmenter(SegmenterConfig(), up_world=(0.0, 0.0, 1.0))
+    seg.segment(wide)
+    assert not seg._walls
+    assert cabinet.mean() > 0.05 and max(_iou(s.mask, cabinet) for s in seg.segment(close)) >= 0.5

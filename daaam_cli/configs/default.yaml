@@ -154,7 +154,9 @@ map:
     # stay objects.
     wall_min_height_m: 1.5
     # geometric: a narrow vertical plane within this of the plane of a wall seen earlier (same facing,
-    # within wall_extend_m of its extent) is a piece of that wall: background, metres. 0 disables.
+    # within wall_extend_m of its extent) is a piece of that wall: background, metres. Only tall walls
+    # are remembered (wall_min_height_m): a row of cabinet fronts wide enough to be background in one
+    # view would otherwise hide each of those cabinets ever after. 0 disables.
     wall_plane_tol_m: 0.03
     # geometric: how far beyond a remembered wall's seen extent its plane still counts, metres (the
     # wall above a door continues the wall beside it).

@@ -60,7 +60,8 @@ class SegmenterConfig:
     wall_plane_tol_m: float = field(default=0.03, metadata=doc(
         "geometric: a narrow vertical plane within this of the plane of a wall seen earlier (same "
         "facing, within wall_extend_m of its extent) is a piece of that wall: background, metres. "
-        "0 disables."))
+        "Only tall walls are remembered (wall_min_height_m): a row of cabinet fronts wide enough to be "
+        "background in one view would otherwise hide each of those cabinets ever after. 0 disables."))
     wall_extend_m: float = field(default=1.0, metadata=doc(
         "geometric: how far beyond a remembered wall's seen extent its plane still counts, metres "
         "(the wall above a door continues the wall beside it)."))

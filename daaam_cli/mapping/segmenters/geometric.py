@@ -330,7 +330,8 @@ class GeometricSegmenter:
                 rp_w = rp @ R_wc.T + t_wc
                 if width >= c.wall_min_width_m or (tall and width >= _WALL_NARROWEST_M):
                     kind = "background"
-                    self._remember_wall(R_wc @ n, rp_w)
+                    if tall:  # a wide low plane (a row of cabinet fronts, a sofa's back) is no wall to remember:
+                        self._remember_wall(R_wc @ n, rp_w)  # its memory would hide those cabinets ever after
                 elif self._on_known_wall(R_wc @ n, rp_w):
                     kind = "background"  # a narrow piece of a wall seen whole before (above a door, beside a shelf)
             if kind is not None:

@@ -33,9 +33,12 @@ HERE = Path(__file__).resolve().parent
 
 
 def daaam(*args: object, log: Path) -> None:
-    cmd = [sys.executable, "-m", "daaam_cli", *map(str, args)]
+    """``daaam ARGS`` with this script's copy of the code: run from its folder, since ``python -m``
+    puts the current folder first on sys.path (before PYTHONPATH), so paths go absolute."""
+    cmd = [sys.executable, "-m", "daaam_cli", *(str(a.resolve()) if isinstance(a, Path) else str(a) for a in args)]
     with open(log, "a") as f:
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONPATH": str(HERE.parent)})
+        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=HERE.parent,
+                             env={**os.environ, "PYTHONPATH": str(HERE.parent)})
     if rc:
         sys.exit(f"{' '.join(cmd[2:5])} failed (exit {rc}); see {log}")
 

@@ -152,13 +152,18 @@ def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: Class
         return False
     if min(wa[ca[0]], wb[cb[0]]) < cp.conflict_min_support:
         return False
-    if not alike:
+    if not alike or cp.conflict_outvoted_share >= 1.0:
         return True
-    together: dict[Any, float] = dict(wa)
-    for c, w in wb.items():
-        together[c] = together.get(c, 0.0) + w
-    total = float(sum(together.values()))
-    return cp.conflict_outvoted_share >= 1.0 or max(together.values()) < cp.conflict_outvoted_share * total
+    together = add_weights(wa, wb)
+    return max(together.values()) < cp.conflict_outvoted_share * float(sum(together.values()))
+
+
+def add_weights(a: Mapping[Any, float], b: Mapping[Any, float]) -> dict[Any, float]:
+    """Two sets of votes summed, class by class (``a``'s classes first, then ``b``'s new ones)."""
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = out.get(k, 0.0) + v
+    return out
 
 
 def mean_chromaticity(rgb: np.ndarray) -> np.ndarray | None:

@@ -72,7 +72,14 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, classes_conflict, mean_chromaticity, resolve_class
+from daaam_cli.core.classes import (
+    CLASS_MAX_SIZE_M,
+    ClassVoteParams,
+    add_weights,
+    classes_conflict,
+    mean_chromaticity,
+    resolve_class,
+)
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.geometry import horizontal_basis
 
@@ -208,13 +215,6 @@ def moving_class_trajectory(weights: dict[str, float], params: ClassVoteParams |
     c = np.asarray(centroids_xyz, dtype=np.float64).reshape(-1, 3)
     ok = np.isfinite(c).all(axis=1)
     return sorted((float(t), *map(float, xyz)) for t, xyz in zip(np.asarray(t_s)[ok], c[ok], strict=True))
-
-
-def _add_weights(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = out.get(k, 0.0) + v
-    return out
 
 
 def box_iou_3d(amin: np.ndarray, amax: np.ndarray, bmin: np.ndarray, bmax: np.ndarray) -> float:
@@ -599,7 +599,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         parent[child] = root
         members[root].extend(members.pop(child))
         frames[root] = np.union1d(frames[root], frames.pop(child))
-        weights[root] = _add_weights(weights[root], weights.pop(child))
+        weights[root] = add_weights(weights[root], weights.pop(child))
         (amin, amax), (bmin, bmax) = boxes[root], boxes.pop(child)
         boxes[root] = (np.minimum(amin, bmin), np.maximum(amax, bmax))
 
@@ -641,13 +641,10 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             heapq.heappush(heap, (-score, i, j))
 
     def on_one_another(a: int, b: int) -> bool:  # one's points lie on the other's: one surface, or a part
-        if fragments[a].points_xyz is None or fragments[b].points_xyz is None:
+        least, near = p.part_min_attached_fraction, p.part_attach_distance_m
+        if least <= 0 or not all(fragments[k].points_xyz is not None and len(fragments[k].points_xyz) for k in (a, b)):
             return False
-        if not (len(fragments[a].points_xyz) and len(fragments[b].points_xyz)):
-            return False
-        least = p.part_min_attached_fraction
-        return least > 0 and (sets.share_near(a, b, p.part_attach_distance_m, at_least=least) >= least
-                              or sets.share_near(b, a, p.part_attach_distance_m, at_least=least) >= least)
+        return sets.share_near(a, b, near, at_least=least) >= least or sets.share_near(b, a, near, at_least=least) >= least
 
     def seen_together(ri: int, rj: int) -> bool:  # two objects in one view; fragments on one another excepted
         if not np.intersect1d(frames[ri], frames[rj]).size:
@@ -688,7 +685,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             history[-1][0] if history else "")
         group_weights: dict[str, float] = {}
         for g in group:
-            group_weights = _add_weights(group_weights, g.class_weights)
+            group_weights = add_weights(group_weights, g.class_weights)
         named = class_name_of(group_weights, class_params)
         # gone when the place of what was seen last of it was seen empty, after every look at any of its parts
         absent = [g.absent_since_s for g in group if g.absent_since_s is not None and g.last_seen_s >= last_seen

@@ -125,6 +125,33 @@ def test_masks_bleeding_onto_the_background_are_cleaned_by_the_depth_band(room):
     assert max(errs_off) > 0.05, errs_off  # the test has teeth
 
 
+def test_one_frame_that_leaked_onto_a_neighbour_leaves_no_island(room):
+    """A segment joined to a separate object in one frame (the mug beside a bottle) adds an
+    island of voxels no other view confirms: it is dropped, the object's box stays its own.
+    Without the filter (min_voxel_views 1) the box grows to take in the neighbour."""
+    by_name = {b.name: b for b in room.boxes}
+
+    def lift(target, leak, cfg):
+        a, b = by_name[target], by_name[leak]
+        both = [k for k, inst in enumerate(room.instance_ids)
+                if (inst == a.instance_id).sum() >= 30 and (inst == b.instance_id).sum() >= 30]
+        worst = max(both, key=lambda k: int((room.instance_ids[k] == b.instance_id).sum()))
+        acc = FragmentAccumulator(cfg)
+        for k, (f, inst) in enumerate(zip(room.frames, room.instance_ids, strict=True)):
+            m = inst == a.instance_id
+            if m.sum() >= 30:
+                acc.add(f.index, f.stamp_ns, a.instance_id, m | (inst == b.instance_id) if k == worst else m, f)
+        return acc.finalize()[0]
+
+    for target, leak in (("box_floor", "box_on_table"), ("crate", "box_on_table"), ("box_floor", "crate")):
+        clean = _lift(room)[by_name[target].instance_id]
+        kept = lift(target, leak, LiftConfig())
+        np.testing.assert_allclose(kept.extent_xyz, clean.extent_xyz, atol=0.01)
+        assert abs(len(kept.points_xyz) - len(clean.points_xyz)) <= 0.01 * len(clean.points_xyz)
+        grown = lift(target, leak, LiftConfig(min_voxel_views=1))
+        assert grown.extent_xyz.max() > clean.extent_xyz.max() + 0.3, (target, leak)  # the test has teeth
+
+
 def test_moving_box_is_dynamic_with_a_trajectory(room):
     frags = _lift(room)
     mover = next(b for b in room.boxes if b.path_end_xyz is not None)

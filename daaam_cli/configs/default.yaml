@@ -245,6 +245,19 @@ map:
     depth_gap_rel: 0.05
     # Tracks with fewer observations are not turned into fragments (min_obs_per_track).
     min_obs: 8
+    # A fragment drops the pieces of its points (voxels that touch) none of whose voxels at least this
+    # many of its track's views hit (1: keep every voxel). One frame whose segment leaked onto a
+    # neighbour otherwise adds that neighbour's surface to the fragment for good: its box, centre and
+    # colour, and a part-of test that finds the neighbour's own fragment lying on it. An edge seen
+    # once touches the rest of the surface and stays. Tracks with fewer than twice as many views keep
+    # every voxel.
+    min_voxel_views: 2
+    # The island filter (min_voxel_views) keeps a piece that comes within this of a confirmed one (a
+    # surface's far side seen once through a gap), metres.
+    island_gap_m: 0.05
+    # The island filter (min_voxel_views) is skipped when it would keep less than this share of a
+    # fragment's voxels (a surface swept past once, a moving object's last position).
+    min_confirmed_share: 0.5
     # A fragment whose centre moves farther than this is dynamic and keeps a trajectory. The move is
     # the largest distance between smoothed per-observation centroids minus the object's size (the
     # median over observations of the largest side of the observed points' 5-95 % box): the centroid

@@ -149,6 +149,19 @@ class LiftConfig:
     depth_gap_rel: float = field(default=0.05, metadata=doc("Relative part of the depth gap (× median depth)."))
     min_obs: int = field(default=8, metadata=doc(
         "Tracks with fewer observations are not turned into fragments (min_obs_per_track)."))
+    min_voxel_views: int = field(default=2, metadata=doc(
+        "A fragment drops the pieces of its points (voxels that touch) none of whose voxels at least "
+        "this many of its track's views hit (1: keep every voxel). One frame whose segment leaked onto "
+        "a neighbour otherwise adds that neighbour's surface to the fragment for good: its box, centre "
+        "and colour, and a part-of test that finds the neighbour's own fragment lying on it. An edge "
+        "seen once touches the rest of the surface and stays. Tracks with fewer than twice as many "
+        "views keep every voxel."))
+    island_gap_m: float = field(default=0.05, metadata=doc(
+        "The island filter (min_voxel_views) keeps a piece that comes within this of a confirmed one "
+        "(a surface's far side seen once through a gap), metres."))
+    min_confirmed_share: float = field(default=0.5, metadata=doc(
+        "The island filter (min_voxel_views) is skipped when it would keep less than this share of a "
+        "fragment's voxels (a surface swept past once, a moving object's last position)."))
     dynamic_threshold_m: float = field(default=1.0, metadata=doc(
         "A fragment whose centre moves farther than this is dynamic and keeps a trajectory. The "
         "move is the largest distance between smoothed per-observation centroids minus the "

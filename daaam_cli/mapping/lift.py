@@ -20,7 +20,7 @@ import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.config import LiftConfig
-from daaam_cli.mapping.lift_mask import LiftedMask, lift_mask
+from daaam_cli.mapping.lift_mask import _KEY_MASK, LiftedMask, lift_mask
 
 
 @dataclass
@@ -79,6 +79,11 @@ class Fragment:
         return int(self.points_xyz.shape[0])
 
 
+# 13 of the 26 voxel neighbours, one of each opposite pair (the island filter's adjacency)
+_HALF_NEIGHBOURS = [(di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1)
+                    if (di, dj, dk) > (0, 0, 0)]
+
+
 @dataclass
 class _VoxelChunk:
     keys: np.ndarray  # (K,) int64 packed voxel index
@@ -86,6 +91,7 @@ class _VoxelChunk:
     sums_rgb: np.ndarray  # (K, 3) float64
     counts: np.ndarray  # (K,) int64
     last_obs: np.ndarray  # (K,) int64, index of the last observation that hit the voxel
+    views: np.ndarray  # (K,) int64, how many observations hit the voxel
 
 
 @dataclass
@@ -118,9 +124,10 @@ def _merge_chunks(chunks: list[_VoxelChunk]) -> _VoxelChunk:
         sums_xyz[:, a] = np.bincount(inverse, weights=xyz[:, a], minlength=n)
         sums_rgb[:, a] = np.bincount(inverse, weights=rgb[:, a], minlength=n)
     counts = np.bincount(inverse, weights=np.concatenate([c.counts for c in chunks]), minlength=n)
+    views = np.bincount(inverse, weights=np.concatenate([c.views for c in chunks]), minlength=n)
     last = np.full(n, -1, dtype=np.int64)
     np.maximum.at(last, inverse, last_obs)
-    return _VoxelChunk(uniq, sums_xyz, sums_rgb, counts.astype(np.int64), last)
+    return _VoxelChunk(uniq, sums_xyz, sums_rgb, counts.astype(np.int64), last, views.astype(np.int64))
 
 
 def _running_median(values: np.ndarray, window: int) -> np.ndarray:
@@ -205,7 +212,7 @@ class FragmentAccumulator:
         if lifted.keys is not None:
             n = lifted.keys.size
             state.pending.append(_VoxelChunk(lifted.keys, lifted.sums_xyz, lifted.sums_rgb, lifted.counts,
-                                             np.full(n, obs_idx, np.int64)))
+                                             np.full(n, obs_idx, np.int64), np.ones(n, np.int64)))
             state.pending_size += n
             if state.pending_size > max(4096, cfg.max_points_per_fragment):
                 self._compact(state)
@@ -309,7 +316,7 @@ class FragmentAccumulator:
             path = self.spill_dir / f"track_{int(track_id)}.npz"
             st = state.store
             np.savez(path, keys=st.keys, sums_xyz=st.sums_xyz, sums_rgb=st.sums_rgb, counts=st.counts,
-                     last_obs=st.last_obs)
+                     last_obs=st.last_obs, views=st.views)
             state.store, state.spilled = None, path
             self.spilled += 1
 
@@ -318,7 +325,7 @@ class FragmentAccumulator:
         if state.spilled is None:
             return
         with np.load(state.spilled) as z:
-            state.store = _VoxelChunk(z["keys"], z["sums_xyz"], z["sums_rgb"], z["counts"], z["last_obs"])
+            state.store = _VoxelChunk(z["keys"], z["sums_xyz"], z["sums_rgb"], z["counts"], z["last_obs"], z["views"])
         state.spilled.unlink(missing_ok=True)
         state.spilled = None
 
@@ -339,7 +346,7 @@ class FragmentAccumulator:
         if merged.keys.size > cap:
             keep = np.sort(np.argsort(-merged.last_obs, kind="stable")[:cap])
             merged = _VoxelChunk(merged.keys[keep], merged.sums_xyz[keep], merged.sums_rgb[keep],
-                                 merged.counts[keep], merged.last_obs[keep])
+                                 merged.counts[keep], merged.last_obs[keep], merged.views[keep])
         state.store = merged
         state.pending = []
         state.pending_size = 0
@@ -400,6 +407,7 @@ class FragmentAccumulator:
             sel = near_obs[store.last_obs]
             traj_stamp = np.asarray(state.stamp_ns, dtype=np.int64)[valid_idx]
             traj_xyz = smooth.astype(np.float64)
+        sel = self._confirmed(sel, store, len(state.frame_index))
         counts = store.counts[sel].astype(np.float64)[:, None]
         pts = store.sums_xyz[sel] / counts
         rgb = store.sums_rgb[sel] / counts
@@ -442,6 +450,55 @@ class FragmentAccumulator:
         )
         self._next_fragment_id += 1
         return frag
+
+    def _confirmed(self, sel: np.ndarray, store: _VoxelChunk, num_obs: int) -> np.ndarray:
+        """``sel`` less the islands no second view confirms: voxels are grouped into pieces that
+        touch (26-neighbours on the voxel grid), and a piece none of whose voxels at least
+        ``min_voxel_views`` of the track's views hit is dropped. One frame whose segment leaked
+        onto a neighbour (a mug joined to the bottle beside it) adds such an island; a surface's
+        edge seen once touches the rest and stays. A track with fewer views than twice
+        ``min_voxel_views``, or whose confirmed pieces would hold less than
+        ``min_confirmed_share`` of the selection, keeps every voxel."""
+        cfg = self.config
+        if cfg.min_voxel_views <= 1 or num_obs < 2 * cfg.min_voxel_views:
+            return sel
+        idx = np.flatnonzero(sel)
+        weak = store.views[idx] < cfg.min_voxel_views
+        if not weak.any() or weak.all():
+            return sel
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
+
+        idx = idx[np.argsort(store.keys[idx], kind="stable")]  # already sorted (np.unique): a no-op
+        weak = store.views[idx] < cfg.min_voxel_views
+        keys = store.keys[idx]  # a neighbour's key is the key plus a fixed offset
+        rows, cols = [], []
+        for di, dj, dk in _HALF_NEIGHBOURS:
+            want = keys + ((di << 42) + (dj << 21) + dk)
+            at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
+            hit = np.flatnonzero(keys[at] == want)
+            rows.append(hit)
+            cols.append(at[hit])
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        graph = coo_matrix((np.ones(r.size, np.int8), (r, c)), shape=(idx.size, idx.size))
+        _, label = connected_components(graph, directed=False)
+        confirmed_piece = np.zeros(label.max() + 1, dtype=bool)
+        confirmed_piece[label[~weak]] = True
+        keep = confirmed_piece[label]
+        if not keep.all():  # an island within island_gap_m of the confirmed surface is of it
+            ijk = np.stack([(keys >> 42) & _KEY_MASK, (keys >> 21) & _KEY_MASK, keys & _KEY_MASK], axis=1)
+            reach = cfg.island_gap_m / cfg.voxel_size_m
+            d, _ = cKDTree(ijk[keep].astype(np.float64)).query(ijk[~keep].astype(np.float64),
+                                                              distance_upper_bound=reach + 1e-6)
+            near_piece = np.zeros_like(confirmed_piece)
+            near_piece[label[~keep][np.isfinite(d)]] = True
+            keep |= near_piece[label]
+        if keep.sum() < cfg.min_confirmed_share * idx.size:
+            return sel
+        out = np.zeros_like(sel)
+        out[idx[keep]] = True
+        return out
 
     def _motion_votes(self, state: _TrackState, smooth: np.ndarray, valid_idx: np.ndarray) -> tuple[int, int]:
         """Seen-through votes on the voxels this track saw away from its final position, from

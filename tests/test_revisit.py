@@ -69,7 +69,10 @@ def test_a_glimpse_before_the_first_long_track_starts_the_timeline(room, tmp_pat
     frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track)
     assert [f.track_id for f in frags] == [1]  # the box's glimpse alone is still no fragment
     assert frags[0].first_frame_index == 0 and frags[0].last_frame_index >= 18
-    assert frags[0].num_obs == 5 + 15 and len(frags[0].points_xyz) == min(len(own), step.cfg.lift.max_points_per_fragment)
+    assert frags[0].num_obs == 5 + 15
+    # its surface is the long track's (less islands one view saw), none of the glimpse's
+    n_own = min(len(own), step.cfg.lift.max_points_per_fragment)
+    assert 0.99 * n_own <= len(frags[0].points_xyz) <= n_own
     # a glimpse seen alongside the long track (a segment's leak, not a sighting) is not taken in
     step = _step(tmp_path / "d")
     _feed(step, room, 1, 1, range(8, 12))

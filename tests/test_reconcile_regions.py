@@ -115,6 +115,24 @@ def test_part_of_merges_covisible_leg_and_duplicate_track():
     assert len(out) == 1 and sorted(out[0].fragment_ids) == [0, 1, 2]
 
 
+def test_part_of_joins_a_chair_s_seat_and_legs_seen_from_behind():
+    # The chair seen from the front: seat, back and front legs. Its seat and all four legs seen
+    # from behind in other frames: the back legs are in no view of the first track, so only
+    # about three quarters of the second fragment's points lie on the first. One chair.
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    seat = _box_points([0, 0, 0.42], [0.45, 0.45, 0.46])
+    back = _box_points([0, 0.41, 0.46], [0.45, 0.45, 0.9])
+    legs = {(x, y): _box_points([x, y, 0], [x + 0.04, y + 0.04, 0.42]) for x in (0, 0.41) for y in (0, 0.41)}
+    front = _pfrag(0, np.vstack([seat, back, legs[(0, 0)], legs[(0.41, 0)]]), range(0, 20), [1, 0, 0], [200, 30, 30])
+    behind = _pfrag(1, np.vstack([seat[seat[:, 2] < 0.43], *legs.values()]), range(10, 30), [0.98, 0.1, 0],
+                    [200, 30, 30], t0=1.0)
+    no_twins = dict(twin_min_overlap=0.0)  # seen together in frames 10-19: the part-of test decides
+    assert [sorted(o.fragment_ids) for o in reconcile([front, behind], ReconcileParams(**no_twins))] == [[0, 1]]
+    # the former threshold (0.8) left it a second node
+    assert len(reconcile([front, behind], ReconcileParams(part_min_attached_fraction=0.8, **no_twins))) == 2
+
+
 def test_part_of_keeps_chairs_side_by_side_and_mug_on_table_apart():
     # Two identical touching chairs seen together: only the shared edge is attached.
     chair_a = _box_points([0, 0, 0], [0.5, 0.5, 0.9])

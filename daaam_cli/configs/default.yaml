@@ -701,8 +701,11 @@ optimize:
     # Part-of merge: a point is attached when a point of the larger fragment is this close, metres.
     part_attach_distance_m: 0.04
     # Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-
-    # of).
-    part_min_attached_fraction: 0.8
+    # of). A chair's seat and legs seen from behind lie 65-77 % on the chair seen from the front (the
+    # back legs it alone saw); a mug on a table, its base only. 600 s sims, seeds 1-3, 0.8 → 0.6:
+    # objects with two nodes 39/17/25 → 36/17/15 %; 7-Scenes: fewer nodes per labelled object, 3.27 →
+    # 2.92.
+    part_min_attached_fraction: 0.6
     # Part-of merge: at least this share of the smaller box's volume inside the larger box (a
     # prefilter: the points decide; a chair leg whose points all touch the chair sticks out of its box
     # by a few cm, which is a quarter of a 7 cm leg's box).

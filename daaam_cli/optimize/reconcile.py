@@ -10,14 +10,15 @@ Two fragments are merged when
 * their features agree: cosine ≥ ``min_cosine`` (DESIGN: 0.5–0.6).
 
 Before that, *part-of* merges join fragments even when they were seen together: a static
-fragment whose points lie almost all (``part_min_attached_fraction``) within
+fragment whose points lie mostly (``part_min_attached_fraction``) within
 ``part_attach_distance_m`` of the points of a larger fragment (more points), whose box lies
 inside the larger one's box (``part_min_box_inside``, with ``part_box_margin_m``), whose mean
 colour agrees in chromaticity (``part_max_chroma_diff``; not needed when the larger lies mostly
 on the smaller, ``part_duplicate_min_share``: a second track of it that leaked onto a neighbour)
 and whose feature agrees (cosine ≥ ``part_min_cosine``) is a piece or a duplicate track of that
 fragment's surface — a table leg inside a whole-table fragment, a chair slat, the same shelf
-tracked twice, a mug's clean track inside its leaky one. Each fragment joins
+tracked twice, a mug's clean track inside its leaky one, a chair's seat and legs seen from
+behind. Each fragment joins
 at most its best such parent, so a part-of group is a tree whose every member lies on its
 parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
 its base near the top) stay apart. Part-of groups then enter the merging below as one
@@ -125,8 +126,11 @@ class ReconcileParams:
         "of an object seen again later, seconds."))
     part_attach_distance_m: float = field(default=0.04, metadata=doc(
         "Part-of merge: a point is attached when a point of the larger fragment is this close, metres."))
-    part_min_attached_fraction: float = field(default=0.8, metadata=doc(
-        "Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-of)."))
+    part_min_attached_fraction: float = field(default=0.6, metadata=doc(
+        "Part-of merge: at least this share of the smaller fragment's points attached (0 disables part-of). "
+        "A chair's seat and legs seen from behind lie 65-77 % on the chair seen from the front (the back "
+        "legs it alone saw); a mug on a table, its base only. 600 s sims, seeds 1-3, 0.8 → 0.6: objects "
+        "with two nodes 39/17/25 → 36/17/15 %; 7-Scenes: fewer nodes per labelled object, 3.27 → 2.92."))
     part_min_box_inside: float = field(default=0.5, metadata=doc(
         "Part-of merge: at least this share of the smaller box's volume inside the larger box (a prefilter: the "
         "points decide; a chair leg whose points all touch the chair sticks out of its box by a few cm, which "

@@ -227,6 +227,35 @@ def test_part_of_merge_respects_classes():
     assert sorted(o.class_name for o in objs) == ["cup", "dining table"]
 
 
+def test_a_part_whose_class_is_a_slip_joins_a_parent_of_its_size_when_all_on_it():
+    # A chair (seat and back) and its back, tracked alone from behind in the same frames, which the
+    # detector once called a refrigerator: every point of the back lies on the chair, and the chair's
+    # votes outvote the slip. One chair. Below the attached share (a part touching it) or where the
+    # rule is off, the classes keep them apart.
+    rng = np.random.default_rng(2)
+    seat = rng.uniform([0, 0, 0.42], [0.45, 0.45, 0.46], size=(1500, 3))
+    back = rng.uniform([0, 0.41, 0.46], [0.45, 0.45, 0.9], size=(1500, 3))
+
+    def rec(fid, pts, classes):
+        r = _record(fid, pts.mean(0), pts.max(0) - pts.min(0), [0, 1, 2], [1.0, 0.0, 0.0], classes)
+        r.bbox_min_xyz, r.bbox_max_xyz = pts.min(0), pts.max(0)
+        r.points_xyz, r.points_rgb = pts, np.full((len(pts), 3), 120, np.uint8)
+        return r
+
+    chair = rec(0, np.vstack([seat, back]), {"chair": 15.7})
+    alone = rec(1, back[::3], {"refrigerator": 0.83})
+    cp = ClassVoteParams()
+    objs = reconcile([chair, alone], ReconcileParams(twin_min_overlap=0.0), class_params=cp)
+    assert [sorted(o.fragment_ids) for o in objs] == [[0, 1]] and objs[0].class_name == "chair"
+    off = ReconcileParams(twin_min_overlap=0.0, part_outvoted_min_attached=2.0)
+    assert len(reconcile([chair, alone], off, class_params=cp)) == 2
+    # a back reaching 10 cm above the chair's (a quarter of its points off it): apart
+    taller = rec(1, np.vstack([back[::3], back[::6] + [0, 0, 0.15]]), {"refrigerator": 0.83})
+    assert len(reconcile([chair, taller], ReconcileParams(twin_min_overlap=0.0), class_params=cp)) == 2
+    taller.class_weights = {}  # ... which, with no class of its own, is a part (60 % on it)
+    assert len(reconcile([chair, taller], ReconcileParams(twin_min_overlap=0.0), class_params=cp)) == 1
+
+
 # ------------------------------------------------------------------ the describe step
 
 class _StubDetector:

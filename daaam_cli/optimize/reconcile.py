@@ -135,6 +135,12 @@ class ReconcileParams:
         "Part-of merge: at least this share of the smaller box's volume inside the larger box (a prefilter: the "
         "points decide; a chair leg whose points all touch the chair sticks out of its box by a few cm, which "
         "is a quarter of a 7 cm leg's box)."))
+    part_outvoted_min_attached: float = field(default=0.95, metadata=doc(
+        "Part-of merge: a part whose class differs from its parent's, but which the votes of both "
+        "together outvote (describe.classes.conflict_outvoted_share), joins when at least this share "
+        "of its points lie on the parent: a chair's back, tracked alone and called a refrigerator "
+        "once, all of it on the chair. Only for things of a size (max_size_ratio): a mug inside a leaky "
+        "table's points stays a mug, however many votes the table has (above 1: never)."))
     part_box_margin_m: float = field(default=0.03, metadata=doc(
         "Part-of merge: the larger box is widened by this on every side for that test, metres."))
     part_max_chroma_diff: float = field(default=0.03, metadata=doc(
@@ -399,8 +405,13 @@ def _inside_shares(lo: np.ndarray, hi: np.ndarray, a: int, margin_m: float) -> n
 
 
 def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
-                    cp: ClassVoteParams | None = None, sets: _PointSets | None = None) -> dict[int, int]:
-    """Index of each fragment's part-of parent (see the module docstring); absent when none."""
+                    cp: ClassVoteParams | None = None, sets: _PointSets | None = None,
+                    outvoted: set[int] | None = None) -> dict[int, int]:
+    """Index of each fragment's part-of parent (see the module docstring); absent when none.
+    A part whose class only its parent's votes outvote (``conflict_outvoted_share``) needs to be
+    of the parent's size (``max_size_ratio``) and ``part_outvoted_min_attached`` of its points on
+    the parent; such parts are added to
+    ``outvoted`` (when given), so the caller joins them despite that class."""
     if p.part_min_attached_fraction <= 0:
         return {}
     usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
@@ -412,32 +423,41 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
     size = np.array([len(fragments[k].points_xyz) for k in usable])
-    candidates: dict[int, list[tuple[int, bool]]] = {}  # parent → (a possible part, whether their colours agree)
+    side = (hi - lo).max(axis=1)
+    # parent → (a possible part, whether their colours agree, whether the part's class is only outvoted)
+    candidates: dict[int, list[tuple[int, bool, bool]]] = {}
     for ia, a in enumerate(usable):
         fa = fragments[a]
         larger = (size > size[ia]) | ((size == size[ia]) & (np.arange(len(usable)) > ia))  # parents are larger
         for ib in np.flatnonzero(larger & (_inside_shares(lo, hi, ia, p.part_box_margin_m) >= p.part_min_box_inside)):
             b = usable[ib]
             fb = fragments[b]
-            if feature_cosine(fa, fb) < p.part_min_cosine or _class_conflict(fa, fb, cp):
+            if feature_cosine(fa, fb) < p.part_min_cosine:
+                continue
+            slip = _class_conflict(fa, fb, cp)  # allowed only between things of a size, outvoted, all on it
+            if slip and (p.part_outvoted_min_attached > 1.0 or _class_conflict(fa, fb, cp, alike=True)
+                         or side[ib] > p.max_size_ratio * side[ia]):
                 continue
             ca, cb = chroma[a], chroma[b]
             colours_agree = ca is None or cb is None or float(np.abs(ca - cb).max()) <= p.part_max_chroma_diff
             if colours_agree or p.part_duplicate_min_share > 0:
-                candidates.setdefault(b, []).append((a, colours_agree))
+                candidates.setdefault(b, []).append((a, colours_agree, slip))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
-    best: dict[int, tuple[float, int]] = {}
+    best: dict[int, tuple[float, int, bool]] = {}
     for b in sorted(candidates):
-        for a, colours_agree in candidates[b]:
-            floor = p.part_min_attached_fraction if a not in best else max(
-                p.part_min_attached_fraction, float(np.nextafter(best[a][0], np.inf)))
+        for a, colours_agree, slip in candidates[b]:
+            least = max(p.part_min_attached_fraction, p.part_outvoted_min_attached) if slip else \
+                p.part_min_attached_fraction
+            floor = least if a not in best else max(least, float(np.nextafter(best[a][0], np.inf)))
             attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)
             if attached >= floor and (colours_agree or sets.share_near(
                     b, a, p.part_attach_distance_m, at_least=p.part_duplicate_min_share) >= p.part_duplicate_min_share):
-                best[a] = (attached, b)
+                best[a] = (attached, b, slip)
         sets.forget_tree(b)
-    return {a: b for a, (_, b) in sorted(best.items())}
+    if outvoted is not None:
+        outvoted.update(a for a, (_, _, slip) in best.items() if slip)
+    return {a: b for a, (_, b, _) in sorted(best.items())}
 
 
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
@@ -614,7 +634,8 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         return x
 
     sets = _PointSets(fragments)
-    joins = part_of_parents(fragments, p, class_params, sets)
+    outvoted: set[int] = set()  # parts whose class their parent outvotes (all their points on it)
+    joins = part_of_parents(fragments, p, class_params, sets, outvoted)
     if up_world is not None and floor_height_m is not None:
         for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params, sets).items():
             joins.setdefault(a, b)
@@ -623,7 +644,7 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             joins.setdefault(max(a, b), min(a, b))
     for a, b in sorted(joins.items()):  # part-of: co-visibility allowed
         ra, rb = find(a), find(b)
-        if ra != rb and not conflict(ra, rb):
+        if ra != rb and not conflict(ra, rb, alike=a in outvoted):
             join(ra, rb)
 
     # one surface tracked twice: co-visibility allowed; pairs already one group are not compared

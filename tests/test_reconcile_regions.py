@@ -234,6 +234,26 @@ def test_support_merge_joins_legs_of_another_colour_to_the_top_they_hold_up():
     assert len(reconcile([board, lone], up_world=Z_UP, floor_height_m=0.0)) == 2
 
 
+def test_support_merge_joins_a_lamp_s_pole_to_its_shade_and_centres_the_lamp_between_them():
+    # A lamp's shade (0.3 m, 1.2-1.45 m up) and its pole (3 cm wide, from 0.27 m, where the map lost
+    # the base, into the shade), each its own fragment, another shade of orange: one lamp, whose
+    # centre lies halfway up (not at the shade, which has most of the surface).
+    shade = _pfrag(0, _box_points([0, 0, 1.2], [0.3, 0.3, 1.45]), range(10), [1, 0, 0], [220, 120, 20])
+    pole = _pfrag(1, _box_points([0.14, 0.14, 0.27], [0.16, 0.16, 1.22]), range(10), [0, 1, 0], [180, 90, 40])
+    out = reconcile([shade, pole], up_world=Z_UP, floor_height_m=0.0)
+    assert len(out) == 1
+    assert abs(out[0].centroid_xyz[2] - (0.27 + 1.45) / 2) < 0.02
+    np.testing.assert_allclose(out[0].centroid_xyz[:2], [0.15, 0.15], atol=0.03)
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    # the former rule (legs only, on the floor) left the pole a second node
+    assert len(reconcile([shade, pole], ReconcileParams(pole_min_aspect=1e9), up_world=Z_UP, floor_height_m=0.0)) == 2
+    # a bottle (4:1) standing on a cabinet, its cap touching a shelf board above: not a pole
+    board = _pfrag(2, _box_points([0, 0, 1.3], [0.6, 0.3, 1.32]), range(10), [0, 0, 1], [90, 60, 30])
+    bottle = _pfrag(3, _box_points([0.2, 0.1, 0.98], [0.28, 0.18, 1.3]), range(10), [0, 1, 0], [30, 160, 40])
+    assert len(reconcile([board, bottle], up_world=Z_UP, floor_height_m=0.0)) == 2
+
+
 def test_object_seen_again_later_takes_its_latest_description():
     a = _frag(0, [1, 1, 0.4], [0.5, 0.5, 0.9], [0, 1, 2], [1, 0, 0], 0.0)
     b = _frag(1, [1.05, 1.0, 0.42], [0.5, 0.5, 0.9], [50, 51], [0.95, 0.1, 0], 30.0)

@@ -737,6 +737,10 @@ optimize:
     leg_min_aspect: 1.5
     # Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres.
     leg_floor_contact_m: 0.06
+    # Support merge: a leg that does not reach the floor must be at least this many times taller than
+    # wide: a lamp's pole (3 cm wide, 0.9 m tall, its base not kept) under its shade; a bottle (4:1)
+    # under a shelf board is not one.
+    pole_min_aspect: 8.0
     # Groups whose votes name the same class confidently (conflict_min_support) join, even when seen
     # in the same frames, when this share of the smaller one's box lies inside the other's (0: off).
     same_class_min_inside: 0.5

@@ -161,6 +161,10 @@ class ReconcileParams:
         "Support merge: a leg is at least this many times taller than wide."))
     leg_floor_contact_m: float = field(default=0.06, metadata=doc(
         "Support merge: a leg's lowest points (2 %) are at most this high above the floor, metres."))
+    pole_min_aspect: float = field(default=8.0, metadata=doc(
+        "Support merge: a leg that does not reach the floor must be at least this many times taller "
+        "than wide: a lamp's pole (3 cm wide, 0.9 m tall, its base not kept) under its shade; a bottle "
+        "(4:1) under a shelf board is not one."))
     same_class_min_inside: float = field(default=0.5, metadata=doc(
         "Groups whose votes name the same class confidently (conflict_min_support) join, even when seen in "
         "the same frames, when this share of the smaller one's box lies inside the other's (0: off)."))
@@ -508,11 +512,23 @@ def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | 
     return classes_conflict(a.class_weights, b.class_weights, cp, alike)
 
 
+def _mid_height(centroid: np.ndarray, group: list[FragmentRecord], up_world: np.ndarray) -> np.ndarray:
+    """``centroid`` moved along ``up_world`` to halfway between the group's lowest and highest
+    box corners: an object that stands on legs reaches from their feet to its top, while its
+    surface (and the surface-weighted centre) lies mostly at the top."""
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / max(np.linalg.norm(up), 1e-12)
+    lo = min(float(np.minimum(g.bbox_min_xyz * up, g.bbox_max_xyz * up).sum()) for g in group)
+    hi = max(float(np.maximum(g.bbox_min_xyz * up, g.bbox_max_xyz * up).sum()) for g in group)
+    return centroid + (0.5 * (lo + hi) - float(centroid @ up)) * up
+
+
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,
                     p: ReconcileParams, cp: ClassVoteParams | None = None,
                     sets: _PointSets | None = None) -> dict[int, int]:
     """Index of each leg's parent (the support merge, see :class:`ReconcileParams`); absent when
-    none. A leg stands on the floor, is slender (``leg_max_width_m``, ``leg_min_aspect``), and at
+    none. A leg stands on the floor (or is a pole, ``pole_min_aspect``), is slender
+    (``leg_max_width_m``, ``leg_min_aspect``), and at
     least half of its top 5 cm lie within ``leg_attach_m`` of a static fragment that is at least
     twice as wide and lies mostly above it (its median height above the leg's top minus
     ``leg_attach_m``); the parent
@@ -538,10 +554,10 @@ def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor
     parents: dict[int, int] = {}
     for ia, a in enumerate(usable):
         pts_a, h_a, width_a, bottom_a, _, top_a = geo[a]
-        if bottom_a > p.leg_floor_contact_m or width_a > p.leg_max_width_m:
+        if width_a > p.leg_max_width_m or top_a - bottom_a < p.leg_min_aspect * max(width_a, 1e-3):
             continue
-        if top_a - bottom_a < p.leg_min_aspect * max(width_a, 1e-3):
-            continue
+        if bottom_a > p.leg_floor_contact_m and top_a - bottom_a < p.pole_min_aspect * max(width_a, 1e-3):
+            continue  # off the floor: only a pole (a lamp's, whose base the map did not keep)
         tip = pts_a[h_a >= top_a - 0.05]
         best: tuple[float, int, int] | None = None
         # wider, and mostly at or above the leg's top (a thin top's median is its underside)
@@ -636,9 +652,11 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     sets = _PointSets(fragments)
     outvoted: set[int] = set()  # parts whose class their parent outvotes (all their points on it)
     joins = part_of_parents(fragments, p, class_params, sets, outvoted)
+    legs: set[int] = set()  # fragments joined as the legs (or pole) of what they hold up
     if up_world is not None and floor_height_m is not None:
         for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params, sets).items():
-            joins.setdefault(a, b)
+            if joins.setdefault(a, b) == b:
+                legs.add(a)
     for a, b in sorted(box_pairs or []):
         if not (fragments[a].dynamic or fragments[b].dynamic):
             joins.setdefault(max(a, b), min(a, b))
@@ -695,6 +713,8 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
         # centre and feature are surface-weighted (points): a table top outweighs its legs
         weights = np.array([_surface(g) for g in group], dtype=np.float64)
         centroid = (np.stack([g.centroid_xyz for g in group]) * weights[:, None]).sum(0) / weights.sum()
+        if up_world is not None and legs.intersection(members[root]):
+            centroid = _mid_height(centroid, group, up_world)  # a lamp is as high as its pole and shade
         with_feature = [g for g in group if g.feature is not None]
         feature = None
         if with_feature:

@@ -247,12 +247,12 @@ def test_a_part_whose_class_is_a_slip_joins_a_parent_of_its_size_when_all_on_it(
     cp = ClassVoteParams()
     objs = reconcile([chair, alone], ReconcileParams(twin_min_overlap=0.0), class_params=cp)
     assert [sorted(o.fragment_ids) for o in objs] == [[0, 1]] and objs[0].class_name == "chair"
-    off = ReconcileParams(twin_min_overlap=0.0, part_outvoted_min_attached=2.0)
+    off = ReconcileParams(twin_min_overlap=0.0, part_whole_min_attached=2.0)
     assert len(reconcile([chair, alone], off, class_params=cp)) == 2
-    # a back reaching 10 cm above the chair's (a quarter of its points off it): apart
-    taller = rec(1, np.vstack([back[::3], back[::6] + [0, 0, 0.15]]), {"refrigerator": 0.83})
+    # a back reaching 0.3 m above the chair's (a fifth of its points off it): apart
+    taller = rec(1, np.vstack([back[::3], back[::6] + [0, 0, 0.3]]), {"refrigerator": 0.83})
     assert len(reconcile([chair, taller], ReconcileParams(twin_min_overlap=0.0), class_params=cp)) == 2
-    taller.class_weights = {}  # ... which, with no class of its own, is a part (60 % on it)
+    taller.class_weights = {}  # ... which, with no class of its own, is a part (80 % on it)
     assert len(reconcile([chair, taller], ReconcileParams(twin_min_overlap=0.0), class_params=cp)) == 1
 
 

@@ -133,6 +133,26 @@ def test_part_of_joins_a_chair_s_seat_and_legs_seen_from_behind():
     assert len(reconcile([front, behind], ReconcileParams(part_min_attached_fraction=0.8, **no_twins))) == 2
 
 
+def test_part_of_joins_a_part_of_another_shade_that_lies_all_on_its_parent():
+    # A monitor (screen and foot) and its foot tracked alone in the monitor's shadow: another shade of
+    # cyan (chromaticity 0.04 off, over part_max_chroma_diff), the same look (feature), every point on
+    # the monitor. One monitor. A look that differs (feature) or a colour further off stays apart.
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    screen = _box_points([0, 0, 0.85], [0.5, 0.05, 1.2])
+    foot = _box_points([0.2, 0.0, 0.75], [0.3, 0.1, 0.85])
+    monitor = _pfrag(0, np.vstack([screen, foot]), range(10), [1, 0, 0], [40, 200, 200])
+    alone = _pfrag(1, foot, range(10), [0.998, 0.06, 0], [60, 200, 190])
+    params = ReconcileParams(twin_min_overlap=0.0)
+    assert len(reconcile([monitor, alone], params)) == 1
+    assert len(reconcile([monitor, alone], ReconcileParams(twin_min_overlap=0.0, part_shade_min_cosine=2.0))) == 2
+    alone.feature = np.array([0.9, 0.44, 0])
+    assert len(reconcile([monitor, alone], params)) == 2
+    alone.feature = np.array([0.998, 0.06, 0])
+    alone.points_rgb[:] = [90, 200, 160]  # 0.1 off: another colour, not a shade
+    assert len(reconcile([monitor, alone], params)) == 2
+
+
 def test_part_of_keeps_chairs_side_by_side_and_mug_on_table_apart():
     # Two identical touching chairs seen together: only the shared edge is attached.
     chair_a = _box_points([0, 0, 0], [0.5, 0.5, 0.9])

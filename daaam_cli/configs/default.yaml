@@ -710,12 +710,16 @@ optimize:
     # prefilter: the points decide; a chair leg whose points all touch the chair sticks out of its box
     # by a few cm, which is a quarter of a 7 cm leg's box).
     part_min_box_inside: 0.5
-    # Part-of merge: a part whose class differs from its parent's, but which the votes of both
-    # together outvote (describe.classes.conflict_outvoted_share), joins when at least this share of
-    # its points lie on the parent: a chair's back, tracked alone and called a refrigerator once, all
-    # of it on the chair. Only for things of a size (max_size_ratio): a mug inside a leaky table's
-    # points stays a mug, however many votes the table has (above 1: never).
-    part_outvoted_min_attached: 0.95
+    # Part-of merge: a part that differs from its parent in class or in shade (below) joins only when
+    # at least this share of its points lie on the parent (above 1: never). In class: the votes of
+    # both together outvote its class (describe.classes.conflict_outvoted_share) and they are of a
+    # size (max_size_ratio): a chair's back, tracked alone and called a refrigerator once. A mug
+    # inside a leaky table's points stays a mug, however many votes the table has.
+    part_whole_min_attached: 0.9
+    # Part-of merge: a part whose colour differs from its parent's by up to twice part_max_chroma_diff
+    # is another shade of it (a monitor's base in the monitor's shadow) when their features agree this
+    # well; it joins under part_whole_min_attached (above 1: never).
+    part_shade_min_cosine: 0.99
     # Part-of merge: the larger box is widened by this on every side for that test, metres.
     part_box_margin_m: 0.03
     # Part-of merge: largest difference of mean chromaticity (r, g, b / (r + g + b)) ...

@@ -135,12 +135,16 @@ class ReconcileParams:
         "Part-of merge: at least this share of the smaller box's volume inside the larger box (a prefilter: the "
         "points decide; a chair leg whose points all touch the chair sticks out of its box by a few cm, which "
         "is a quarter of a 7 cm leg's box)."))
-    part_outvoted_min_attached: float = field(default=0.95, metadata=doc(
-        "Part-of merge: a part whose class differs from its parent's, but which the votes of both "
-        "together outvote (describe.classes.conflict_outvoted_share), joins when at least this share "
-        "of its points lie on the parent: a chair's back, tracked alone and called a refrigerator "
-        "once, all of it on the chair. Only for things of a size (max_size_ratio): a mug inside a leaky "
-        "table's points stays a mug, however many votes the table has (above 1: never)."))
+    part_whole_min_attached: float = field(default=0.9, metadata=doc(
+        "Part-of merge: a part that differs from its parent in class or in shade (below) joins only when "
+        "at least this share of its points lie on the parent (above 1: never). In class: the votes of "
+        "both together outvote its class (describe.classes.conflict_outvoted_share) and they are of a "
+        "size (max_size_ratio): a chair's back, tracked alone and called a refrigerator once. A mug "
+        "inside a leaky table's points stays a mug, however many votes the table has."))
+    part_shade_min_cosine: float = field(default=0.99, metadata=doc(
+        "Part-of merge: a part whose colour differs from its parent's by up to twice "
+        "part_max_chroma_diff is another shade of it (a monitor's base in the monitor's shadow) when "
+        "their features agree this well; it joins under part_whole_min_attached (above 1: never)."))
     part_box_margin_m: float = field(default=0.03, metadata=doc(
         "Part-of merge: the larger box is widened by this on every side for that test, metres."))
     part_max_chroma_diff: float = field(default=0.03, metadata=doc(
@@ -413,8 +417,8 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
                     outvoted: set[int] | None = None) -> dict[int, int]:
     """Index of each fragment's part-of parent (see the module docstring); absent when none.
     A part whose class only its parent's votes outvote (``conflict_outvoted_share``) needs to be
-    of the parent's size (``max_size_ratio``) and ``part_outvoted_min_attached`` of its points on
-    the parent; such parts are added to
+    of the parent's size (``max_size_ratio``) and ``part_whole_min_attached`` of its points on
+    the parent, as does a part of another shade (``part_shade_min_cosine``); the former are added to
     ``outvoted`` (when given), so the caller joins them despite that class."""
     if p.part_min_attached_fraction <= 0:
         return {}
@@ -428,8 +432,9 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
     size = np.array([len(fragments[k].points_xyz) for k in usable])
     side = (hi - lo).max(axis=1)
-    # parent → (a possible part, whether their colours agree, whether the part's class is only outvoted)
-    candidates: dict[int, list[tuple[int, bool, bool]]] = {}
+    # parent → (a possible part, whether their colours agree, whether the part's class is only
+    # outvoted, whether it must lie all on the parent: a slip of class or another shade)
+    candidates: dict[int, list[tuple[int, bool, bool, bool]]] = {}
     for ia, a in enumerate(usable):
         fa = fragments[a]
         larger = (size > size[ia]) | ((size == size[ia]) & (np.arange(len(usable)) > ia))  # parents are larger
@@ -439,19 +444,23 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             if feature_cosine(fa, fb) < p.part_min_cosine:
                 continue
             slip = _class_conflict(fa, fb, cp)  # allowed only between things of a size, outvoted, all on it
-            if slip and (p.part_outvoted_min_attached > 1.0 or _class_conflict(fa, fb, cp, alike=True)
+            if slip and (p.part_whole_min_attached > 1.0 or _class_conflict(fa, fb, cp, alike=True)
                          or side[ib] > p.max_size_ratio * side[ia]):
                 continue
             ca, cb = chroma[a], chroma[b]
-            colours_agree = ca is None or cb is None or float(np.abs(ca - cb).max()) <= p.part_max_chroma_diff
-            if colours_agree or p.part_duplicate_min_share > 0:
-                candidates.setdefault(b, []).append((a, colours_agree, slip))
+            diff = 0.0 if ca is None or cb is None else float(np.abs(ca - cb).max())
+            colours_agree = diff <= p.part_max_chroma_diff
+            # another shade of the same look (a monitor's base in its shadow), lying all on it
+            shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and \
+                feature_cosine(fa, fb) >= p.part_shade_min_cosine
+            if colours_agree or shade or p.part_duplicate_min_share > 0:
+                candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
     best: dict[int, tuple[float, int, bool]] = {}
     for b in sorted(candidates):
-        for a, colours_agree, slip in candidates[b]:
-            least = max(p.part_min_attached_fraction, p.part_outvoted_min_attached) if slip else \
+        for a, colours_agree, slip, strict in candidates[b]:
+            least = max(p.part_min_attached_fraction, p.part_whole_min_attached) if strict else \
                 p.part_min_attached_fraction
             floor = least if a not in best else max(least, float(np.nextafter(best[a][0], np.inf)))
             attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)

@@ -20,7 +20,7 @@ import numpy as np
 
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.config import LiftConfig
-from daaam_cli.mapping.lift_mask import _KEY_MASK, LiftedMask, lift_mask
+from daaam_cli.mapping.lift_mask import HALF_NEIGHBOUR_KEY_OFFSETS, LiftedMask, lift_mask, unpack_keys
 
 
 @dataclass
@@ -77,11 +77,6 @@ class Fragment:
     @property
     def num_points(self) -> int:
         return int(self.points_xyz.shape[0])
-
-
-# 13 of the 26 voxel neighbours, one of each opposite pair (the island filter's adjacency)
-_HALF_NEIGHBOURS = [(di, dj, dk) for di in (-1, 0, 1) for dj in (-1, 0, 1) for dk in (-1, 0, 1)
-                    if (di, dj, dk) > (0, 0, 0)]
 
 
 @dataclass
@@ -462,7 +457,7 @@ class FragmentAccumulator:
         cfg = self.config
         if cfg.min_voxel_views <= 1 or num_obs < 2 * cfg.min_voxel_views:
             return sel
-        idx = np.flatnonzero(sel)
+        idx = np.flatnonzero(sel)  # the store's keys are sorted (np.unique), so these are too
         weak = store.views[idx] < cfg.min_voxel_views
         if not weak.any() or weak.all():
             return sel
@@ -470,12 +465,10 @@ class FragmentAccumulator:
         from scipy.sparse.csgraph import connected_components
         from scipy.spatial import cKDTree
 
-        idx = idx[np.argsort(store.keys[idx], kind="stable")]  # already sorted (np.unique): a no-op
-        weak = store.views[idx] < cfg.min_voxel_views
-        keys = store.keys[idx]  # a neighbour's key is the key plus a fixed offset
+        keys = store.keys[idx]
         rows, cols = [], []
-        for di, dj, dk in _HALF_NEIGHBOURS:
-            want = keys + ((di << 42) + (dj << 21) + dk)
+        for offset in HALF_NEIGHBOUR_KEY_OFFSETS:
+            want = keys + offset
             at = np.minimum(np.searchsorted(keys, want), keys.size - 1)
             hit = np.flatnonzero(keys[at] == want)
             rows.append(hit)
@@ -487,7 +480,7 @@ class FragmentAccumulator:
         confirmed_piece[label[~weak]] = True
         keep = confirmed_piece[label]
         if not keep.all():  # an island within island_gap_m of the confirmed surface is of it
-            ijk = np.stack([(keys >> 42) & _KEY_MASK, (keys >> 21) & _KEY_MASK, keys & _KEY_MASK], axis=1)
+            ijk = unpack_keys(keys)
             reach = cfg.island_gap_m / cfg.voxel_size_m
             d, _ = cKDTree(ijk[keep].astype(np.float64)).query(ijk[~keep].astype(np.float64),
                                                               distance_upper_bound=reach + 1e-6)

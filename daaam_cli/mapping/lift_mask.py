@@ -43,6 +43,17 @@ def pack_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
     return (idx[:, 0] << 42) | (idx[:, 1] << 21) | idx[:, 2]
 
 
+def unpack_keys(keys: np.ndarray) -> np.ndarray:
+    """(N, 3) int64 voxel grid indices (offset, not centred) of :func:`pack_keys`' keys."""
+    return np.stack([(keys >> 42) & _KEY_MASK, (keys >> 21) & _KEY_MASK, keys & _KEY_MASK], axis=1)
+
+
+# the key offsets of 13 of the 26 neighbours of a voxel, one of each opposite pair: a neighbour's key
+# is the key plus the offset (away from the clipped border of the grid)
+HALF_NEIGHBOUR_KEY_OFFSETS = tuple((di << 42) + (dj << 21) + dk for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                                   for dk in (-1, 0, 1) if (di, dj, dk) > (0, 0, 0))
+
+
 def lift_mask(cfg: LiftConfig, mask: np.ndarray, frame: RGBDFrame,
               bbox_xyxy: tuple[int, int, int, int] | None = None) -> LiftedMask:
     """``mask`` ((H, W) bool in ``frame``'s image) lifted with ``cfg``; ``bbox_xyxy`` (optional,

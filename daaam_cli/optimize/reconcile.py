@@ -441,7 +441,8 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
         for ib in np.flatnonzero(larger & (_inside_shares(lo, hi, ia, p.part_box_margin_m) >= p.part_min_box_inside)):
             b = usable[ib]
             fb = fragments[b]
-            if feature_cosine(fa, fb) < p.part_min_cosine:
+            cosine = feature_cosine(fa, fb)
+            if cosine < p.part_min_cosine:
                 continue
             slip = _class_conflict(fa, fb, cp)  # allowed only between things of a size, outvoted, all on it
             if slip and (p.part_whole_min_attached > 1.0 or _class_conflict(fa, fb, cp, alike=True)
@@ -451,8 +452,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             diff = 0.0 if ca is None or cb is None else float(np.abs(ca - cb).max())
             colours_agree = diff <= p.part_max_chroma_diff
             # another shade of the same look (a monitor's base in its shadow), lying all on it
-            shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and \
-                feature_cosine(fa, fb) >= p.part_shade_min_cosine
+            shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and cosine >= p.part_shade_min_cosine
             if colours_agree or shade or p.part_duplicate_min_share > 0:
                 candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents

@@ -256,6 +256,39 @@ def test_a_part_whose_class_is_a_slip_joins_a_parent_of_its_size_when_all_on_it(
     assert len(reconcile([chair, taller], ReconcileParams(twin_min_overlap=0.0), class_params=cp)) == 1
 
 
+def test_a_whole_twin_joins_whatever_weak_classes_its_looks_were_given():
+    # A cabinet mapped on the first visit (the detector called it a refrigerator, 5.7) and its front
+    # and top tracked again ten minutes later, every point on the first, same colour (called a toilet,
+    # 2.3): one cabinet, the refrigerator. Confident on both sides (3.5 each), a look partly off the
+    # first (a quarter of it: not a whole twin), or the rule off: the classes keep them apart.
+    rng = np.random.default_rng(3)
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([0.76, 0.48, 0.85])
+    pts = rng.uniform(lo, hi, size=(6000, 3))
+    face = rng.integers(0, 3, len(pts))
+    pts[np.arange(len(pts)), face] = np.where(rng.random(len(pts)) < 0.5, lo[face], hi[face])  # on its faces
+
+    def rec(fid, p, frames, classes):
+        r = _record(fid, p.mean(0), p.max(0) - p.min(0), frames, [1.0, 0.0, 0.0], classes)
+        r.bbox_min_xyz, r.bbox_max_xyz = p.min(0), p.max(0)
+        r.points_xyz, r.points_rgb = p, np.full((len(p), 3), [220, 200, 40], np.uint8)
+        return r
+
+    first = rec(0, pts, range(0, 100), {"refrigerator": 5.7})
+    seen = pts[(pts[:, 1] <= 0.01) | (pts[:, 2] >= 0.84)]  # front and top
+    again = rec(1, seen, range(6000, 6030), {"toilet": 2.3})
+    cp = ClassVoteParams()
+    objs = reconcile([first, again], class_params=cp)
+    assert [sorted(o.fragment_ids) for o in objs] == [[0, 1]] and objs[0].class_name == "refrigerator"
+    assert len(reconcile([first, again], ReconcileParams(twin_whole_conflict_min_support=0.6), class_params=cp)) == 2
+    first.class_weights, again.class_weights = {"refrigerator": 3.5}, {"toilet": 3.5}
+    assert len(reconcile([first, again], class_params=cp)) == 2
+    again.class_weights = {"toilet": 2.3}
+    off = seen.copy()
+    off[: len(off) // 4] += [0.0, -0.3, 0.0]  # a quarter of it 0.3 m in front of the cabinet
+    assert len(reconcile([first, rec(1, off, range(6000, 6030), {"toilet": 2.3})], class_params=cp)) == 2
+    assert len(reconcile([first, rec(1, off, range(6000, 6030), {})], class_params=cp)) == 1  # no class: a twin
+
+
 # ------------------------------------------------------------------ the describe step
 
 class _StubDetector:

@@ -765,6 +765,12 @@ optimize:
     # ... their mean chromaticities differ by at most this, and their sizes agree within
     # max_size_ratio; the descriptions may differ (two looks from two sides), their classes may not.
     twin_max_chroma_diff: 0.04
+    # Twin merge: when the smaller twin lies all on the other (part_whole_min_attached of its points),
+    # their classes keep them apart only when each has at least this summed vote weight (about four
+    # good detections each; otherwise describe.classes.conflict_min_support): two things of a size,
+    # one colour and in one place are one thing that the detector named two ways from two sides (a
+    # cabinet called a refrigerator from the front and a toilet from above).
+    twin_whole_conflict_min_support: 3.0
     # Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent is this
     # close; at least half of them must, metres.
     leg_attach_m: 0.05

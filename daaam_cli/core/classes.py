@@ -140,8 +140,10 @@ def resolve_class(weights: Mapping[Any, float], params: ClassVoteParams) -> tupl
 
 
 def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: ClassVoteParams | None,
-                     alike: bool = False) -> bool:
-    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``).
+                     alike: bool = False, min_support: float | None = None) -> bool:
+    """Whether two sets of votes name different classes, each confidently (``conflict_min_support``,
+    or ``min_support`` when given: a caller with stronger evidence that the two are one thing asks
+    for more confidence before their classes keep them apart).
     For two ``alike`` things (of a size, in one place: two looks at one object, not a mug on the
     table that outvotes it by its size alone) also neither outvoted by the other
     (``conflict_outvoted_share`` of the votes of both together)."""
@@ -150,7 +152,7 @@ def classes_conflict(wa: Mapping[Any, float], wb: Mapping[Any, float], cp: Class
     ca, cb = resolve_class(wa, cp), resolve_class(wb, cp)
     if ca is None or cb is None or ca[0] == cb[0]:
         return False
-    if min(wa[ca[0]], wb[cb[0]]) < cp.conflict_min_support:
+    if min(wa[ca[0]], wb[cb[0]]) < (cp.conflict_min_support if min_support is None else min_support):
         return False
     if not alike or cp.conflict_outvoted_share >= 1.0:
         return True

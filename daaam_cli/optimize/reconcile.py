@@ -49,8 +49,10 @@ whose votes name different classes never merge, by any of the merges above, unle
 of a size (the twin merge and the agglomerative merge, whose size tests hold) and one class is
 outvoted (``conflict_outvoted_share`` of both sets of votes together go to the other: the
 detector called a cabinet a chair from one side and a refrigerator five times from another);
-a part is never outvoted (a mug on a table is outvoted by the table's size alone);
-when they name
+a part is never outvoted (a mug on a table is outvoted by the table's size alone). Twins
+of which the smaller lies all on the other are held apart only by classes with stronger support
+(``twin_whole_conflict_min_support``): of a size, one colour, in one place, they are one thing
+the detector named two ways. When they name
 the same class the feature test is relaxed by ``same_class_cosine_relief`` (two looks of one
 cup across a gap in time are described differently, but both are cups). An object's class
 is the class its fragments' summed votes name. The merge tests compare descriptions twice,
@@ -188,6 +190,12 @@ class ReconcileParams:
     twin_max_chroma_diff: float = field(default=0.04, metadata=doc(
         "... their mean chromaticities differ by at most this, and their sizes agree within max_size_ratio; "
         "the descriptions may differ (two looks from two sides), their classes may not."))
+    twin_whole_conflict_min_support: float = field(default=3.0, metadata=doc(
+        "Twin merge: when the smaller twin lies all on the other (part_whole_min_attached of its points), "
+        "their classes keep them apart only when each has at least this summed vote weight (about four good "
+        "detections each; otherwise describe.classes.conflict_min_support): two things of a size, one "
+        "colour and in one place are one thing that the detector named two ways from two sides (a "
+        "cabinet called a refrigerator from the front and a toilet from above)."))
     leg_attach_m: float = field(default=0.05, metadata=doc(
         "Support merge: the leg's top points (its highest 5 cm) attach when a point of the parent "
         "is this close; at least half of them must, metres."))
@@ -476,12 +484,15 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
                   cp: ClassVoteParams | None = None,
                   skip: Callable[[int, int], bool] | None = None,
-                  sets: _PointSets | None = None) -> Iterator[tuple[int, int]]:
+                  sets: _PointSets | None = None) -> Iterator[tuple[int, int, bool]]:
     """Pairs (indices) of static fragments that are one surface tracked twice: their points
     coincide (``twin_min_overlap`` of the smaller's, ``twin_min_overlap_larger`` of the larger's,
     within ``part_attach_distance_m``), their sizes agree (``max_size_ratio``), their colours too
     (``twin_max_chroma_diff``) and their classes do not conflict. Seen in the same frames or not:
-    a revisit after a long gap, or two tracks of one table top.
+    a revisit after a long gap, or two tracks of one table top. Each pair comes with whether it is
+    a *whole* twin, the smaller lying all on the other (``part_whole_min_attached``): then their
+    classes may conflict below ``twin_whole_conflict_min_support``, and the caller asks the same
+    of the two groups.
 
     A generator, in a fixed order: ``skip(a, b)``, asked just before a pair's points are
     compared, passes over pairs the caller no longer needs (already one group)."""
@@ -510,11 +521,17 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
             ca, cb = chroma[a], chroma[b]
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.twin_max_chroma_diff:
                 continue
-            if _class_conflict(fa, fb, cp, alike=True) or (skip is not None and skip(a, b)):
+            slip = _class_conflict(fa, fb, cp, alike=True)  # allowed only for a whole twin
+            if (slip and (p.part_whole_min_attached > 1.0 or classes_conflict(
+                    fa.class_weights, fb.class_weights, cp, alike=True, min_support=p.twin_whole_conflict_min_support))) \
+                    or (skip is not None and skip(a, b)):
                 continue
             small, large = (a, b) if len(fa.points_xyz) <= len(fb.points_xyz) else (b, a)
-            if shares(small, large, p.twin_min_overlap) and shares(large, small, p.twin_min_overlap_larger):
-                yield a, b
+            on_large = sets.share_near(small, large, margin, at_least=p.twin_min_overlap)  # exact from there on
+            whole = on_large >= p.part_whole_min_attached
+            if on_large >= p.twin_min_overlap and (whole or not slip) \
+                    and shares(large, small, p.twin_min_overlap_larger):
+                yield a, b, whole
 
 
 def _class_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None, alike: bool = False) -> bool:
@@ -641,8 +658,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     boxes: dict[int, tuple[np.ndarray, np.ndarray]] = {i: (f.bbox_min_xyz, f.bbox_max_xyz)
                                                        for i, f in enumerate(fragments)}
 
-    def conflict(ra: int, rb: int, alike: bool = False) -> bool:  # the groups' summed votes name different classes
-        return classes_conflict(weights[ra], weights[rb], class_params, alike)
+    def conflict(ra: int, rb: int, alike: bool = False, min_support: float | None = None) -> bool:
+        # the groups' summed votes name different classes
+        return classes_conflict(weights[ra], weights[rb], class_params, alike, min_support)
 
     def join(child: int, root: int) -> None:
         parent[child] = root
@@ -675,9 +693,10 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
             join(ra, rb)
 
     # one surface tracked twice: co-visibility allowed; pairs already one group are not compared
-    for a, b in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b), sets=sets):
+    for a, b, whole in surface_twins(fragments, p, class_params, skip=lambda a, b: find(a) == find(b), sets=sets):
         ra, rb = find(a), find(b)
-        if ra == rb or conflict(ra, rb, alike=True):
+        if ra == rb or conflict(ra, rb, alike=True,
+                                min_support=p.twin_whole_conflict_min_support if whole else None):
             continue
         (amin, amax), (bmin, bmax) = boxes[ra], boxes[rb]
         smaller = min(float((amax - amin).max()), float((bmax - bmin).max()))

@@ -47,6 +47,34 @@ def test_a_place_seen_through_after_the_last_look_is_seen_empty_then():
     assert first_seen_empty(views, [mug[:5]], seen_at_2s, min_share=0.7, min_votes=10, every_s=0.0) == [None]
 
 
+def test_a_flat_object_taken_away_is_seen_empty_by_the_colour_of_its_place():
+    # A purple book lying on a blue cabinet, 2 m in front of the camera: taken away at 5 s, the depth
+    # there hardly changes (the cabinet's top lies 3 cm behind), but the colour does. Seen empty at the
+    # first of two views in a row whose colour changed; not when it stays purple, when one view alone
+    # changed (someone passing), when something nearer hides it, or with the colour test off.
+    rng = np.random.default_rng(1)
+    book = np.c_[rng.uniform(-0.3, 0.3, (400, 2)), np.full(400, 2.0)]
+    purple, blue = np.array([130, 50, 180], np.uint8), np.array([40, 60, 200], np.uint8)
+    book_rgb = np.tile(purple, (400, 1))
+
+    def view(tenth, colour, depth=2.03):
+        v = _view(tenth, depth)
+        v.rgb_small, v.rgb_scale = np.tile(colour, (30, 40, 1)), 4
+        return v
+
+    seen_at_2s = np.array([2 * 10**9])
+    kw = dict(min_share=0.7, min_votes=10, every_s=0.0, colour_points=[(book, book_rgb)], colour_change=0.06)
+    gone = [view(k, purple) for k in range(20, 50)] + [view(k, blue) for k in range(50, 80)]
+    assert first_seen_empty(gone, [book], seen_at_2s, **kw) == [5 * 10**9]
+    assert first_seen_empty(gone, [book], seen_at_2s, **{**kw, "colour_change": 0.0}) == [None]
+    still = [view(k, purple) for k in range(20, 80)]
+    assert first_seen_empty(still, [book], seen_at_2s, **kw) == [None]
+    passing = [view(k, blue if k == 50 else purple) for k in range(20, 80)]
+    assert first_seen_empty(passing, [book], seen_at_2s, **kw) == [None]
+    hidden = [view(k, blue, depth=1.0) for k in range(20, 80)]
+    assert first_seen_empty(hidden, [book], seen_at_2s, **kw) == [None]
+
+
 def _object(i: int, xyz, first: float, last: float, absent: float | None = None, side: float = 0.1) -> ObjectNode:
     xyz = np.asarray(xyz, float)
     return ObjectNode(i, f"object {i}", xyz, xyz - side / 2, xyz + side / 2, first, last, [(first, last)],

@@ -117,6 +117,11 @@ map:
     name: geometric
     # Smallest segment kept, in pixels of a 640×480 image (scaled with the image area).
     min_area_px: 300
+    # geometric: a segment smaller than min_area_px but at least this (640×480 pixels) is a sighting,
+    # not a segment: not tracked or lifted, but when it lands on an object's points (and its colour
+    # agrees) it counts on that object's timeline: a mug first glimpsed 3.6 m away as 30 pixels of a
+    # 320×240 image, minutes before it is close enough to track (0: off).
+    sighting_min_area_px: 100
     # Segments covering more than this fraction of the image are dropped (room structure).
     max_area_fraction: 0.75
     # World up direction (e.g. −gravity from ingest); None: estimated online from the camera poses and
@@ -294,6 +299,23 @@ map:
     # Absence: frames are tested at most this often (seconds): the time of absence is known to this
     # resolution.
     absence_every_s: 0.5
+    # Absence by colour (a flat object, a book on a cabinet, leaves no hole to see through): frames
+    # tested for absence keep their colour as block means, and a block inside the fragment's
+    # projection, where the depth still shows a surface, has changed when its chromaticity differs
+    # from the fragment's points' there by more than this (and looks the same within half of it); 0
+    # turns it off.
+    absence_colour_change: 0.06
+    # Absence by colour: the colour blocks' side, pixels of a 640×480 image (scaled with its width).
+    absence_colour_block_px: 8
+    # Absence by colour: at least this many blocks changed, and absence_min_share of those that vote
+    # ...
+    absence_colour_min_blocks: 2
+    # ... in this many tested frames in a row (a frame in which most blocks look the same starts
+    # again): the place is seen empty at the first of them.
+    absence_colour_views: 2
+    # Absence by colour: surface points tested per fragment (evenly subsampled; the blocks inside its
+    # projection are those its points fill).
+    absence_colour_sample_points: 400
     # Running-median window (observations) applied to the per-observation centroids before the dynamic
     # test.
     smoothing_window: 5
@@ -331,6 +353,23 @@ map:
     sample_points: 3000
     # Points kept per glimpse (a half-hour run indexes thousands of them).
     glimpse_sample_points: 400
+  # Sightings: segments too small to track count on the timeline of the object they land on.
+  sightings:
+    # Give sightings (the segmenter's too-small segments, the glimpses no track took in) to the
+    # objects they land on.
+    enabled: true
+    # A sighting lands on a fragment when one of the fragment's points is this close to its centroid
+    # ...
+    distance_m: 0.04
+    # ... plus this much per metre of the sighting's depth (depth noise grows with range), metres per
+    # metre.
+    distance_per_m: 0.01
+    # ... their mean chromaticities (r, g, b / (r + g + b)) differ by at most this ...
+    max_chroma_diff: 0.04
+    # ... and the sighting is at most this many times the fragment's largest side across.
+    max_size_ratio: 2.5
+    # Points of each fragment the test uses (evenly spaced through its point set).
+    sample_points: 2000
   # Background TSDF.
   background:
     # TSDF voxel size, metres.

@@ -21,6 +21,11 @@ class SegmenterConfig:
         "ids of a `daaam sim` recording) or fastsam (ultralytics FastSAM, optional extra)."))
     min_area_px: int = field(default=300, metadata=doc(
         "Smallest segment kept, in pixels of a 640×480 image (scaled with the image area)."))
+    sighting_min_area_px: int = field(default=100, metadata=doc(
+        "geometric: a segment smaller than min_area_px but at least this (640×480 pixels) is a sighting, not a "
+        "segment: not tracked or lifted, but when it lands on an object's points (and its colour agrees) it "
+        "counts on that object's timeline: a mug first glimpsed 3.6 m away as 30 pixels of a 320×240 image, "
+        "minutes before it is close enough to track (0: off)."))
     max_area_fraction: float = field(default=0.75, metadata=doc(
         "Segments covering more than this fraction of the image are dropped (room structure)."))
     up_world: list[float] | None = field(default=None, metadata=doc(
@@ -197,6 +202,21 @@ class LiftConfig:
         "Absence: surface points tested per fragment (evenly subsampled)."))
     absence_every_s: float = field(default=0.5, metadata=doc(
         "Absence: frames are tested at most this often (seconds): the time of absence is known to this resolution."))
+    absence_colour_change: float = field(default=0.06, metadata=doc(
+        "Absence by colour (a flat object, a book on a cabinet, leaves no hole to see through): frames tested "
+        "for absence keep their colour as block means, and a block inside the fragment's projection, where the "
+        "depth still shows a surface, has changed when its chromaticity differs from the fragment's points' "
+        "there by more than this (and looks the same within half of it); 0 turns it off."))
+    absence_colour_block_px: int = field(default=8, metadata=doc(
+        "Absence by colour: the colour blocks' side, pixels of a 640×480 image (scaled with its width)."))
+    absence_colour_min_blocks: int = field(default=2, metadata=doc(
+        "Absence by colour: at least this many blocks changed, and absence_min_share of those that vote ..."))
+    absence_colour_views: int = field(default=2, metadata=doc(
+        "... in this many tested frames in a row (a frame in which most blocks look the same starts again): the "
+        "place is seen empty at the first of them."))
+    absence_colour_sample_points: int = field(default=400, metadata=doc(
+        "Absence by colour: surface points tested per fragment (evenly subsampled; the blocks inside its "
+        "projection are those its points fill)."))
     smoothing_window: int = field(default=5, metadata=doc(
         "Running-median window (observations) applied to the per-observation centroids before "
         "the dynamic test."))

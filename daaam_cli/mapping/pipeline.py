@@ -25,6 +25,7 @@ from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
 from daaam_cli.mapping.places import PlacesResult, extract_places, resolve_platform
 from daaam_cli.mapping.prepare import FramePreparer, PreparedFrame, tracker_association
 from daaam_cli.mapping.revisit import RevisitIndex
+from daaam_cli.mapping.sightings import Sighting, assign_sightings
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
 from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, seen_through_votes
@@ -75,6 +76,8 @@ class MapResult:
     detector_classes: tuple[str, ...] = ()
     guide_counts: dict[str, int] = field(default_factory=dict)
     absent_since_ns: dict[int, int] = field(default_factory=dict)  # fragment id → its place first seen empty
+    sighting_stamps_ns: dict[int, np.ndarray] = field(default_factory=dict)  # fragment id → its sightings' stamps
+    sightings: int = 0  # segments too small to track (mapping.sightings), assigned or not
     revisit_joins: int = 0  # retired tracks folded into the finished track of their surface
     glimpses_taken_in: int = 0  # of those, joins that took in an earlier glimpse of the surface
 
@@ -132,6 +135,7 @@ class MapStep:
         self.rows: list[ObservationRow] = []
         self.poses: list[tuple[int, int, np.ndarray]] = []
         self._views: list[DepthView] = []
+        self.sightings: list[Sighting] = []  # segments too small to track, for the objects' timelines
         self._count = 0
         self.frames_without_depth = 0
         self.merged: dict[int, int] = {}  # track id → the track it was folded into
@@ -211,6 +215,7 @@ class MapStep:
             self._tick("freespace", t)
         self.poses.append((frame.index, frame.stamp_ns, np.asarray(frame.T_world_cam)))
         self._views.append(prepared.view)
+        self.sightings.extend(prepared.sightings)
         self._count += 1
         return FrameOutput(frame.index, tracked, rows)
 
@@ -399,8 +404,35 @@ class MapStep:
         result.guide_counts = dict(self.guide_counts)
         t = time.perf_counter()
         result.absent_since_ns = self._absences(fragments)
-        self._tick("absence", t)
+        t = self._tick("absence", t)
+        static = [f for f in fragments if not f.is_dynamic]
+        sightings = self.sightings + self._glimpse_sightings(track_to_fragment) if self.cfg.sightings.enabled else []
+        stamps = assign_sightings(sightings, [f.points_xyz for f in static], [f.points_rgb for f in static],
+                                  [result.absent_since_ns.get(f.fragment_id) for f in static], self.cfg.sightings)
+        result.sighting_stamps_ns = {f.fragment_id: s for f, s in zip(static, stamps, strict=True) if s.size}
+        result.sightings = len(sightings)
+        self._tick("sightings", t)
         return result
+
+    def _glimpse_sightings(self, track_to_fragment: dict[int, int]) -> list[Sighting]:
+        """The observations of the glimpses no track took in (too short to be fragments, their
+        surface not one a fragment's revisit test matched: a segment that took in some of the shelf
+        under the book) as sightings: each observation's centroid, the glimpse's colour and size."""
+        left = {g for g in self._glimpses if g in self.revisits and g not in track_to_fragment}
+        if not left:
+            return []
+        cam = {index: np.asarray(T)[:3, 3] for index, _, T in self.poses}
+        out = []
+        for row in self.rows:
+            if row.track_id not in left or not np.all(np.isfinite(row.centroid_xyz)) or row.frame_index not in cam:
+                continue
+            _, chroma, _ = self.revisits.points(row.track_id)
+            if chroma is None:
+                continue
+            xyz = np.asarray(row.centroid_xyz, np.float64)
+            out.append(Sighting(row.frame_index, row.stamp_ns, xyz, chroma, self.revisits.largest_side(row.track_id),
+                                float(np.linalg.norm(xyz - cam[row.frame_index]))))
+        return out
 
     def _absences(self, fragments: list[Fragment]) -> dict[int, int]:
         """Fragment id → the stamp its place was first seen empty (static fragments; see
@@ -409,14 +441,18 @@ class MapStep:
         static = [f for f in fragments if not f.is_dynamic and len(f.points_xyz)]
         if lc.absence_min_share <= 0 or not static:
             return {}
-        pts = []
-        for f in static:
-            k = np.linspace(0, len(f.points_xyz) - 1, min(len(f.points_xyz), lc.absence_sample_points)).astype(np.int64)
-            pts.append(np.asarray(f.points_xyz, np.float64)[k])
+        def sample(f: Fragment, most: int) -> np.ndarray:
+            return np.linspace(0, len(f.points_xyz) - 1, min(len(f.points_xyz), most)).astype(np.int64)
+
+        pts = [np.asarray(f.points_xyz, np.float64)[sample(f, lc.absence_sample_points)] for f in static]
+        coloured = [(np.asarray(f.points_xyz, np.float64)[k], np.asarray(f.points_rgb)[k])
+                    for f in static for k in [sample(f, lc.absence_colour_sample_points)]]
         found = first_seen_empty(self._views, pts, np.array([f.last_stamp_ns for f in static], np.int64),
                                  min_share=lc.absence_min_share, min_votes=lc.absence_min_votes,
                                  every_s=lc.absence_every_s, through_margin_m=lc.motion_through_margin_m,
-                                 consistent_margin_m=lc.motion_consistent_margin_m)
+                                 consistent_margin_m=lc.motion_consistent_margin_m, colour_points=coloured,
+                                 colour_change=lc.absence_colour_change, colour_min_blocks=lc.absence_colour_min_blocks,
+                                 colour_views=lc.absence_colour_views)
         return {f.fragment_id: ns for f, ns in zip(static, found, strict=True) if ns is not None}
 
     def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:

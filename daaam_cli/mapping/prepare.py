@@ -30,6 +30,7 @@ from daaam_cli.mapping.detections import guide_segments, sure_detections
 from daaam_cli.mapping.frame_ring import FrameReader, FrameRing
 from daaam_cli.mapping.lift_mask import lift_mask
 from daaam_cli.mapping.segment import Segment, make_segmenter
+from daaam_cli.mapping.sightings import Sighting, sightings_of
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.views import DepthView, make_view
 
@@ -51,6 +52,7 @@ class PreparedFrame:
     segmenter_up: tuple[float, ...] | None  # the segmenter's up direction, when it knows one
     sure: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # which of the latest boxes guided
     guide_counts: dict[str, int] = field(default_factory=dict)  # this frame's "frames", "split", "carved", "seeded"
+    sightings: list[Sighting] = field(default_factory=list)  # its segments too small to track
 
 
 def tracker_association(cfg: MapConfig) -> str:
@@ -88,6 +90,7 @@ class FramePreparer:
         self._last_dets: Any = None
         self._last_sure = np.zeros(0, bool)  # which of _last_dets guide the segments
         self._sure_boxes = (np.zeros((0, 4), np.float32), np.zeros(0, np.int64))  # ... as (boxes, class ids)
+        self._colour_tick = -1  # the absence test's last period whose frame kept its colour
 
     def prepare(self, frame: RGBDFrame, detect: Callable[[np.ndarray], Any] | None = None) -> PreparedFrame:
         """``frame`` prepared. ``detect`` (rgb → (detections, seconds)), when given, runs this
@@ -96,6 +99,8 @@ class FramePreparer:
         ticks: dict[str, float] = {}
         valid = int(np.count_nonzero(frame.depth_m > 0))
         segments = self.segmenter.segment(frame) if valid else []
+        small = getattr(self.segmenter, "last_sightings", None) if valid else None
+        sightings = sightings_of(frame, [s.mask for s in small]) if small else []
         ticks["segment"] = time.perf_counter() - t
         t = time.perf_counter()
         dets = None
@@ -121,10 +126,19 @@ class FramePreparer:
             seg.lifted = lift_mask(self.cfg.lift, seg.mask, frame, (x0, y0, x1, y1))
         ticks["lift"] = time.perf_counter() - t
         up = getattr(self.segmenter, "up_world", None)
-        return PreparedFrame(frame, valid, segments, guided, dets, make_view(frame), ticks, dict(self.detector_status),
+        lc = self.cfg.lift
+        colour_px = 0  # the first frame of each absence period keeps its colour (mapping.views)
+        if lc.absence_colour_change > 0 and lc.absence_min_share > 0 and frame.rgb.ndim == 3:
+            tick = int(frame.stamp_ns // max(1, int(lc.absence_every_s * 1e9)))
+            if tick != self._colour_tick:
+                self._colour_tick = tick
+                colour_px = max(1, int(round(lc.absence_colour_block_px * frame.rgb.shape[1] / 640)))
+        view = make_view(frame, colour_block_px=colour_px)
+        return PreparedFrame(frame, valid, segments, guided, dets, view, ticks, dict(self.detector_status),
                              tuple(self.detector.classes) if self.detector is not None else (),
                              getattr(self.segmenter, "floor_height_m", None),
-                             None if up is None else tuple(float(v) for v in up), self._last_sure.copy(), counts)
+                             None if up is None else tuple(float(v) for v in up), self._last_sure.copy(), counts,
+                             sightings)
 
     def _guide(self, frame: RGBDFrame, segments: list[Segment], dets: Any) -> tuple[list[Segment], dict[str, int]]:
         """The segments guided by the sure detection boxes: this frame's when the detector ran on
@@ -243,11 +257,11 @@ def _pack(prepared: PreparedFrame) -> tuple[Any, ...]:
         segments.append((np.ascontiguousarray(crop), s.mask.shape, (x0, y0), replace(s, mask=None)))
     return (prepared.frame.index, prepared.valid_px, segments, prepared.guided, prepared.dets, prepared.view,
             prepared.ticks_s, prepared.detector_status, prepared.detector_classes, prepared.floor_height_m,
-            prepared.segmenter_up, prepared.sure, prepared.guide_counts)
+            prepared.segmenter_up, prepared.sure, prepared.guide_counts, prepared.sightings)
 
 
 def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
-    index, valid, segments, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts = packed
+    index, valid, segments, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts, seen = packed
     if index != frame.index:
         raise AssertionError(f"prepared frame {index} arrived for frame {frame.index}")  # a bug, never input
     full = []
@@ -255,7 +269,8 @@ def _unpack(packed: tuple[Any, ...], frame: RGBDFrame) -> PreparedFrame:
         mask = np.zeros(shape, bool)
         mask[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
         full.append(replace(seg, mask=mask))
-    return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts)
+    return PreparedFrame(frame, valid, full, guided, dets, view, ticks, status, classes, floor_h, up, sure, counts,
+                         seen)
 
 
 def _child_main(cfg: MapConfig, up_world: tuple[float, ...] | None, inbox: Any, outbox: Any,

@@ -37,6 +37,7 @@ class Segment:
     class_hint: str | None = None
     gt_id: int | None = None
     lifted: Any = None  # the mask lifted to world voxels (mapping.lift_mask.LiftedMask), once prepared
+    sighting: bool = False  # too small to track: only a sighting (see SegmenterConfig.sighting_min_area_px)
 
     @classmethod
     def from_mask(cls, mask: np.ndarray, score: float, class_hint: str | None = None,
@@ -62,9 +63,10 @@ def mask_box_xyxy(mask: np.ndarray) -> np.ndarray:
     return np.array([cols[0], rows[0], cols[-1] + 1, rows[-1] + 1], dtype=np.float64)
 
 
-def scaled_min_area(config: SegmenterConfig, height: int, width: int) -> int:
-    """``config.min_area_px`` (given for 640×480) scaled to an image of (height, width)."""
-    return max(1, int(round(config.min_area_px * (height * width) / REFERENCE_AREA_PX)))
+def scaled_min_area(config: SegmenterConfig, height: int, width: int, area_px: float | None = None) -> int:
+    """``config.min_area_px`` (or ``area_px``; given for 640×480) scaled to an image of (height, width)."""
+    area = config.min_area_px if area_px is None else area_px
+    return max(1, int(round(area * (height * width) / REFERENCE_AREA_PX)))
 
 
 # name → "module:factory"; each factory is called as factory(config, **context)

@@ -71,6 +71,8 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "points_rgb_u8": [np.asarray(f.points_rgb, np.uint8).tobytes() for f in frags],
         "gt_id": [result.fragment_gt_id(f) for f in frags],
         "absent_since_ns": [result.absent_since_ns.get(f.fragment_id) for f in frags],
+        "sighting_stamps_ns": [result.sighting_stamps_ns.get(f.fragment_id, np.zeros(0, np.int64)).tolist()
+                               for f in frags],
     }, schema=mt.fragments_schema()), _header(mt.FRAG_FORMAT, cfg_hash))
     pr = result.places
     places_extra = {"up_world": np.asarray(pr.up_world).tolist(), "up_source": pr.up_source,
@@ -137,6 +139,8 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "fragments": len(frags),
         "revisit_joins": result.revisit_joins,
         "glimpses_taken_in": result.glimpses_taken_in,
+        "sightings": result.sightings,
+        "sightings_assigned": int(sum(len(v) for v in result.sighting_stamps_ns.values())),
         "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),
         "dynamic_rejected": sum(f.motion_votes is not None and not f.is_dynamic for f in frags),
         "floor_fragments_dropped": result.floor_fragments_dropped,

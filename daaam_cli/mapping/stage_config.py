@@ -12,6 +12,7 @@ from daaam_cli.mapping.freespace import FreeSpaceConfig
 from daaam_cli.mapping.lift import LiftConfig
 from daaam_cli.mapping.places import PlacesConfig
 from daaam_cli.mapping.revisit import RevisitConfig
+from daaam_cli.mapping.sightings import SightingsConfig
 
 
 @dataclass
@@ -23,6 +24,8 @@ class MapConfig:
     lift: LiftConfig = field(default_factory=LiftConfig, metadata=doc("Lifting fragments to 3D."))
     revisit: RevisitConfig = field(default_factory=RevisitConfig, metadata=doc(
         "Revisits: a retired track on a surface the map holds joins that surface's track."))
+    sightings: SightingsConfig = field(default_factory=SightingsConfig, metadata=doc(
+        "Sightings: segments too small to track count on the timeline of the object they land on."))
     background: BackgroundConfig = field(default_factory=BackgroundConfig, metadata=doc("Background TSDF."))
     free_space: FreeSpaceConfig = field(default_factory=FreeSpaceConfig, metadata=doc(
         "Coarse free-space voxels seen through by depth rays (used when places.free_space)."))

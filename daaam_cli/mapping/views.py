@@ -14,6 +14,11 @@ are asked of them at the end of the map stage:
   really moved (a long counter seen piece by piece also has a travelling centroid);
 - **seen empty** (:func:`first_seen_empty`): when a static object's place was first looked
   through after it was last observed (it was taken away): its placement's ``absent_since_s``.
+  A flat object (a book on a cabinet) leaves no hole to look through: the cabinet's top lies a
+  few centimetres behind where the book was. Views taken every ``absence_every_s`` also keep a
+  coarse colour image (block means), and a place whose colour changed in two such views in a
+  row, where the depth still shows a surface, is seen empty too. Only blocks inside the object's
+  projection vote (its edges blend into what lies around it).
 """
 
 from __future__ import annotations
@@ -33,15 +38,24 @@ class DepthView:
     size: tuple[int, int]  # (width, height) of the full image
     depth_small: np.ndarray  # (h, w) float32 min-pooled depth, 0 = none
     scale: int
+    rgb_small: np.ndarray | None = None  # (h', w', 3) uint8 block-mean colour, when kept
+    rgb_scale: int = 0  # its block size, pixels
 
 
-def make_view(frame: RGBDFrame, scale: int = 16) -> DepthView:
+def make_view(frame: RGBDFrame, scale: int = 16, colour_block_px: int = 0) -> DepthView:
+    """The frame's view; ``colour_block_px`` > 0 also keeps its colour as block means."""
     d = np.where(frame.depth_m > 0, frame.depth_m, np.inf)
     h, w = d.shape
     hs, ws = h // scale, w // scale
     small = d[: hs * scale, : ws * scale].reshape(hs, scale, ws, scale).min(axis=(1, 3))
     small = np.where(np.isfinite(small), small, 0.0).astype(np.float32)
-    return DepthView(frame.stamp_ns, np.asarray(frame.T_world_cam), frame.intrinsics.K, (w, h), small, scale)
+    rgb_small = None
+    if colour_block_px > 0 and frame.rgb.shape[:2] == (h, w):
+        c = colour_block_px
+        hc, wc = h // c, w // c
+        rgb_small = frame.rgb[: hc * c, : wc * c].reshape(hc, c, wc, c, 3).mean(axis=(1, 3)).astype(np.uint8)
+    return DepthView(frame.stamp_ns, np.asarray(frame.T_world_cam), frame.intrinsics.K, (w, h), small, scale,
+                     rgb_small, colour_block_px if rgb_small is not None else 0)
 
 
 def project(view: DepthView, points_xyz: np.ndarray, min_depth_m: float = 0.1,
@@ -96,15 +110,61 @@ def seen_through_votes(views: list[DepthView], points_xyz: np.ndarray, last_seen
     return through, consistent
 
 
+def _colour_votes(view: DepthView, uv: np.ndarray, z: np.ndarray, d: np.ndarray, rgb: np.ndarray,
+                  change: float, occlusion_margin_m: float) -> tuple[int, int]:
+    """(changed, same) colour blocks of one object's projected points in a view with colour:
+    blocks inside its projection (the hit blocks, closed by one block, then shrunk by two) where
+    the depth shows a surface no nearer than ``occlusion_margin_m`` in front of the points, whose
+    colour's chromaticity differs from the points' own by more than ``change`` (changed) or by at
+    most half of it (same)."""
+    import cv2
+
+    from daaam_cli.core.classes import mean_chromaticity
+
+    cs = view.rgb_scale
+    bu, bv = (uv[:, 0] // cs).astype(np.int64), (uv[:, 1] // cs).astype(np.int64)
+    hc, wc = view.rgb_small.shape[:2]
+    ok = (bu < wc) & (bv < hc) & (d > 0) & (d >= z - occlusion_margin_m)
+    if np.count_nonzero(ok) < 3:
+        return 0, 0
+    bu, bv, rgb = bu[ok], bv[ok], rgb[ok]
+    u0, v0 = bu.min() - 2, bv.min() - 2
+    hit = np.zeros((bv.max() - v0 + 3, bu.max() - u0 + 3), np.uint8)
+    hit[bv - v0, bu - u0] = 1
+    closed = cv2.dilate(hit, np.ones((3, 3), np.uint8))
+    inside = cv2.erode(closed, np.ones((5, 5), np.uint8))
+    keep = inside[bv - v0, bu - u0] > 0
+    if not keep.any():
+        return 0, 0
+    block = bv[keep] * wc + bu[keep]
+    changed = same = 0
+    for b in np.unique(block):
+        mine = mean_chromaticity(rgb[keep][block == b])
+        seen = mean_chromaticity(view.rgb_small[b // wc, b % wc][None].astype(np.float64))
+        diff = float(np.abs(mine - seen).max())
+        changed += diff > change
+        same += diff <= 0.5 * change
+    return changed, same
+
+
 def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_seen_ns: np.ndarray, *,
                      min_share: float, min_votes: int, every_s: float = 0.5, after_s: float = 1.0,
                      through_margin_m: float = 0.1, consistent_margin_m: float = 0.05,
-                     max_depth_m: float = 4.0) -> list[int | None]:
+                     max_depth_m: float = 4.0,
+                     colour_points: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                     colour_change: float = 0.0, colour_min_blocks: int = 2, colour_views: int = 2,
+                     occlusion_margin_m: float = 0.1) -> list[int | None]:
     """For each fragment (its surface points, the stamp it was last observed): the stamp of the
     first view at least ``after_s`` later (views at most every ``every_s``) in which at least
     ``min_votes`` of its points, and ``min_share`` of those that vote, are seen through (votes as
     in :func:`seen_through_votes`); None when no view sees its place empty. One pass over the
-    views for all fragments."""
+    views for all fragments.
+
+    With ``colour_points`` (each fragment's surface points and their colours, as many as the colour
+    test needs) and ``colour_change`` > 0, views that kept their colour vote too
+    (:func:`_colour_votes`): the place is seen empty at the first of
+    ``colour_views`` such views in a row in which at least ``colour_min_blocks`` blocks changed,
+    and ``min_share`` of those that vote; a view in which most blocks look the same starts again."""
     n = len(points_xyz)
     out: list[int | None] = [None] * n
     if n == 0 or not views:
@@ -115,11 +175,18 @@ def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_
     pts = np.concatenate([np.asarray(p, np.float64).reshape(-1, 3) for p in points_xyz])
     ready_ns = np.asarray(last_seen_ns, np.int64) + int(after_s * 1e9)
     open_ = np.array([len(p) > 0 for p in points_xyz])
+    colours = None
+    if colour_points is not None and colour_change > 0:
+        c_owner = np.concatenate([np.full(len(p), k, np.int64) for k, (p, _) in enumerate(colour_points)])
+        c_xyz = np.concatenate([np.asarray(p, np.float64).reshape(-1, 3) for p, _ in colour_points])
+        colours = np.concatenate([np.asarray(c, np.float64).reshape(-1, 3) for _, c in colour_points])
+    streak = np.zeros(n, np.int64)  # views in a row whose colour changed at the place ...
+    streak_ns = np.zeros(n, np.int64)  # ... from this one on
     next_ns = -(2 ** 62)
     for view in views:
-        if view.stamp_ns < next_ns:
+        if view.stamp_ns < next_ns and not (colours is not None and view.rgb_small is not None):
             continue
-        next_ns = view.stamp_ns + int(every_s * 1e9)
+        next_ns = max(next_ns, view.stamp_ns + int(every_s * 1e9))
         live = open_ & (ready_ns < view.stamp_ns)
         if not live.any():
             continue
@@ -134,5 +201,31 @@ def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_
         empty = live & (through >= min_votes) & (through >= min_share * (through + consistent))
         for k in np.flatnonzero(empty):
             out[k] = int(view.stamp_ns)
+        if colours is not None and view.rgb_small is not None:
+            c_sel = np.flatnonzero((live & ~empty)[c_owner])
+            c_idx, c_z, c_d = project(view, c_xyz[c_sel], min_depth_m=0.3, max_depth_m=max_depth_m)
+            c_pts = c_sel[c_idx]
+            c_who = c_owner[c_pts]
+            uv = _pixels(view, c_xyz[c_pts])
+            for k in np.flatnonzero(np.bincount(c_who, minlength=n) >= 3):
+                at = c_who == k
+                changed, same = _colour_votes(view, uv[at], c_z[at], c_d[at], colours[c_pts[at]], colour_change,
+                                              occlusion_margin_m)
+                if changed >= colour_min_blocks and changed >= min_share * (changed + same):
+                    streak_ns[k] = view.stamp_ns if streak[k] == 0 else streak_ns[k]
+                    streak[k] += 1
+                    if streak[k] >= colour_views:
+                        out[k] = int(streak_ns[k])
+                        empty[k] = True
+                elif same > changed:
+                    streak[k] = 0
         open_ &= ~empty
     return out
+
+
+def _pixels(view: DepthView, points_xyz: np.ndarray) -> np.ndarray:
+    """(N, 2) pixel coordinates (u, v) of world points in front of the view's camera."""
+    R = view.T_world_cam[:3, :3]
+    p_cam = (np.asarray(points_xyz, dtype=np.float64) - view.T_world_cam[:3, 3]) @ R
+    return np.stack([view.K[0, 0] * p_cam[:, 0] / p_cam[:, 2] + view.K[0, 2],
+                     view.K[1, 1] * p_cam[:, 1] / p_cam[:, 2] + view.K[1, 2]], axis=1)

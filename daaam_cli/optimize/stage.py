@@ -102,6 +102,8 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
         dynamic = np.asarray(frags.column("dynamic").to_pylist(), dtype=bool)
         absent_ns = (frags.column("absent_since_ns").to_pylist() if "absent_since_ns" in frags.column_names
                      else [None] * len(frag_ids))  # map artifacts before 1.3 have no absences
+        sighted_ns = (frags.column("sighting_stamps_ns").to_pylist() if "sighting_stamps_ns" in frags.column_names
+                      else [None] * len(frag_ids))  # ... and before 1.4 no sightings
         centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmin = np.asarray(frags.column("bbox_min_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmax = np.asarray(frags.column("bbox_max_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
@@ -182,6 +184,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             match_feature = _mean_feature([d_feat[r] if d_match[r] is None else d_match[r] for r in rows])
             orow = np.flatnonzero(obs_frag == fid)
             t_obs = sec(obs_stamp[orow])
+            t_seen = np.union1d(t_obs, sec(sighted_ns[k] or []))  # observed, or sighted (mapping.sightings)
             traj_rows = []
             moving = moving_class_trajectory(class_weights.get(int(fid), {}), class_params, t_obs, obs_c[orow])
             if moving is not None and not dynamic[k]:  # a person moves: dynamic, its observed centroids
@@ -196,9 +199,9 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 bbox_max_xyz=bmax[k] + delta[k], frames=np.unique(obs_frame[orow]), feature=feature,
                 match_feature=match_feature,
                 descriptions=[(d_text[r], float(d_s[r]), float(d_e[r])) for r in rows],
-                timeline=intervals_from_stamps(t_obs, oc.timeline_gap_s),
-                first_seen_s=float(t_obs.min()) if t_obs.size else 0.0,
-                last_seen_s=float(t_obs.max()) if t_obs.size else 0.0,
+                timeline=intervals_from_stamps(t_seen, oc.timeline_gap_s),
+                first_seen_s=float(t_seen.min()) if t_seen.size else 0.0,
+                last_seen_s=float(t_seen.max()) if t_seen.size else 0.0,
                 num_observations=int(orow.size), dynamic=bool(dynamic[k]), trajectory=traj_rows,
                 points_xyz=ds.fragment_points(frags, k),
                 points_rgb=np.frombuffer(frags.column("points_rgb_u8")[k].as_py(), dtype=np.uint8).reshape(-1, 3),

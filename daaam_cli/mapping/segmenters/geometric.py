@@ -93,7 +93,8 @@ class GeometricSegmenter:
     ``up_world`` (3-vector) fixes the world's up direction (e.g. −gravity from ingest);
     without it the direction is estimated online. After each frame ``last_debug`` holds
     working-resolution masks (``background``, ``support``, ``boundary``, ``labels``) for
-    debug pictures.
+    debug pictures, and ``last_sightings`` the segments below ``min_area_px`` but at least
+    ``sighting_min_area_px`` (not returned: too small to track, see :mod:`daaam_cli.mapping.sightings`).
     """
 
     def __init__(self, config: SegmenterConfig | None = None, up_world: Any = None,
@@ -112,6 +113,7 @@ class GeometricSegmenter:
         self._supports: list[dict[str, Any]] = []  # large horizontal surfaces seen: height, footprint
         self._walls: list[dict[str, Any]] = []  # walls seen: world normal, offset, extent along the wall
         self.last_debug: dict[str, np.ndarray] = {}
+        self.last_sightings: list[Segment] = []  # the last frame's segments too small to track
 
     @property
     def up_world(self) -> np.ndarray | None:
@@ -148,6 +150,7 @@ class GeometricSegmenter:
         valid_f = (depth_f > 0.05) & (depth_f < c.max_depth_m)
         depth_f[~valid_f] = 0.0
         self.last_debug = {}
+        self.last_sightings = []
         if np.count_nonzero(valid_f) < 0.01 * h * w:
             return []
         fine = _Points(depth_f, valid_f, *level(w, h))
@@ -175,7 +178,8 @@ class GeometricSegmenter:
         segs = self._segments(labels, H, W, valid_f)
         self.last_debug = {"background": background, "support": support, "boundary": boundary,
                            "labels": labels}
-        return segs
+        self.last_sightings = [s for s in segs if s.sighting]  # the frame's segments too small to track
+        return [s for s in segs if not s.sighting]
 
     # ------------------------------------------------------------------ geometry
     @staticmethod
@@ -543,8 +547,10 @@ class GeometricSegmenter:
             return []
         sx, sy = W / w, H / h
         min_area_full = scaled_min_area(c, H, W)
+        sighting_full = scaled_min_area(c, H, W, c.sighting_min_area_px) if 0 < c.sighting_min_area_px \
+            < c.min_area_px else min_area_full
         areas = np.bincount(labels.ravel(), minlength=n + 1)
-        limit_lo = 0.8 * min_area_full / (sx * sy)
+        limit_lo = 0.8 * sighting_full / (sx * sy)
         limit_hi = c.max_area_fraction * h * w
         full = _resize_nearest(labels.astype(np.uint16) if n < 65535 else labels.astype(np.float32), W, H)
         out: list[Segment] = []
@@ -556,10 +562,14 @@ class GeometricSegmenter:
             X0, X1 = int(x0 * sx), min(W, int(math.ceil(x1 * sx)))
             crop = full[Y0:Y1, X0:X1] == k
             area = int(np.count_nonzero(crop))
-            if area < min_area_full:
+            if area < sighting_full:
                 continue
             mask = np.zeros((H, W), dtype=bool)
             mask[Y0:Y1, X0:X1] = crop
+            if area < min_area_full:  # a sighting: its pixels are all it needs
+                out.append(Segment(mask=mask, box_xyxy=np.array([X0, Y0, X1, Y1], np.float64), score=0.0,
+                                   area_px=area, sighting=True))
+                continue
             rows = np.flatnonzero(crop.any(axis=1))
             cols = np.flatnonzero(crop.any(axis=0))
             box = np.array([X0 + cols[0], Y0 + rows[0], X0 + cols[-1] + 1, Y0 + rows[-1] + 1], dtype=np.float64)

@@ -412,6 +412,7 @@ class MapStep:
         result.sighting_stamps_ns = {f.fragment_id: s for f, s in zip(static, stamps, strict=True) if s.size}
         result.sightings = len(sightings)
         self._tick("sightings", t)
+        result.timings_ms = dict(self.timings_ms)  # with the end's own steps (absence, sightings)
         return result
 
     def _glimpse_sightings(self, track_to_fragment: dict[int, int]) -> list[Sighting]:

@@ -51,6 +51,27 @@ def test_a_child_process_prepares_exactly_what_this_process_does(frames):
     assert not _prepare_children()
 
 
+def test_colour_for_absence_is_kept_once_per_period_and_only_when_asked(frames):
+    # off by default (map.lift.absence_colour_change 0); on, the first frame of each
+    # absence_every_s period keeps block-mean colour, alike in a child process
+    assert all(p.view.rgb_small is None for p in prepared_frames(FramePreparer(MapConfig()), frames, workers=1))
+    cfg = MapConfig()
+    cfg.lift.absence_colour_change, cfg.lift.absence_every_s = 0.06, 0.5
+    one = list(prepared_frames(FramePreparer(cfg), frames, workers=1))
+    two = list(prepared_frames(FramePreparer(cfg), iter(frames), workers=2))
+    kept = [i for i, p in enumerate(one) if p.view.rgb_small is not None]
+    assert kept == [0, 5]  # frames 0.1 s apart: one per half second
+    h, w = frames[0].depth_m.shape
+    block = one[0].view.rgb_scale
+    assert one[0].view.rgb_small.shape == (h // block, w // block, 3)
+    assert np.allclose(one[0].view.rgb_small[0, 0], frames[0].rgb[:block, :block].reshape(-1, 3).mean(axis=0), atol=1)
+    for a, b in zip(one, two, strict=True):
+        assert (a.view.rgb_small is None) == (b.view.rgb_small is None)
+        if a.view.rgb_small is not None:
+            assert np.array_equal(a.view.rgb_small, b.view.rgb_small) and a.view.rgb_scale == b.view.rgb_scale
+    assert not _prepare_children()
+
+
 def test_masks_survive_the_trip_whatever_their_boxes_say():
     from daaam_cli.mapping.prepare import _pack, _unpack
     from daaam_cli.mapping.segment import Segment

@@ -303,8 +303,10 @@ map:
     # tested for absence keep their colour as block means, and a block inside the fragment's
     # projection, where the depth still shows a surface, has changed when its chromaticity differs
     # from the fragment's points' there by more than this (and looks the same within half of it); 0
-    # turns it off.
-    absence_colour_change: 0.06
+    # (default) turns it off. Off because on the static 7-Scenes kitchen 0.06 said 10 objects gone,
+    # and 0.08 with 3 blocks in 3 views still 7 (a real camera's colour is not registered to its depth
+    # and drifts with exposure); 0.06 suits simulated recordings.
+    absence_colour_change: 0.0
     # Absence by colour: the colour blocks' side, pixels of a 640×480 image (scaled with its width).
     absence_colour_block_px: 8
     # Absence by colour: at least this many blocks changed, and absence_min_share of those that vote

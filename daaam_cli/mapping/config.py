@@ -202,11 +202,14 @@ class LiftConfig:
         "Absence: surface points tested per fragment (evenly subsampled)."))
     absence_every_s: float = field(default=0.5, metadata=doc(
         "Absence: frames are tested at most this often (seconds): the time of absence is known to this resolution."))
-    absence_colour_change: float = field(default=0.06, metadata=doc(
+    absence_colour_change: float = field(default=0.0, metadata=doc(
         "Absence by colour (a flat object, a book on a cabinet, leaves no hole to see through): frames tested "
         "for absence keep their colour as block means, and a block inside the fragment's projection, where the "
         "depth still shows a surface, has changed when its chromaticity differs from the fragment's points' "
-        "there by more than this (and looks the same within half of it); 0 turns it off."))
+        "there by more than this (and looks the same within half of it); 0 (default) turns it off. Off because "
+        "on the static 7-Scenes kitchen 0.06 said 10 objects gone, and 0.08 with 3 blocks in 3 views still 7 "
+        "(a real camera's colour is not registered to its depth and drifts with exposure); 0.06 suits "
+        "simulated recordings."))
     absence_colour_block_px: int = field(default=8, metadata=doc(
         "Absence by colour: the colour blocks' side, pixels of a 640×480 image (scaled with its width)."))
     absence_colour_min_blocks: int = field(default=2, metadata=doc(

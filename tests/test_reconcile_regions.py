@@ -319,13 +319,13 @@ def _random_fragments(rng, n=60):
 
 
 def test_merge_candidates_hold_every_pair_the_merge_test_accepts():
-    from daaam_cli.optimize.reconcile import ReconcileParams, _compatible, merge_candidates
+    from daaam_cli.optimize.reconcile import ReconcileParams, compatible, merge_candidates
 
     rng = np.random.default_rng(3)
     frags = _random_fragments(rng)
     p = ReconcileParams(min_cosine=-1.0)  # the geometry alone decides
     accepted = {(i, j) for i in range(len(frags)) for j in range(i + 1, len(frags))
-                if _compatible(frags[i], frags[j], p) is not None}
+                if compatible(frags[i], frags[j], p) is not None}
     candidates = list(merge_candidates(frags, p))
     assert candidates == sorted(candidates) and accepted <= set(candidates)
     assert len(accepted) > 10 and len(candidates) < len(frags) * (len(frags) - 1) / 4  # and it prunes
@@ -334,11 +334,11 @@ def test_merge_candidates_hold_every_pair_the_merge_test_accepts():
 def test_point_shares_are_exact_where_they_matter():
     from scipy.spatial import cKDTree
 
-    from daaam_cli.optimize.reconcile import _PointSets
+    from daaam_cli.optimize.reconcile import PointSets
 
     rng = np.random.default_rng(5)
     frags = _random_fragments(rng, 30)
-    sets = _PointSets(frags, keep_trees=4)
+    sets = PointSets(frags, keep_trees=4)
     for a in range(len(frags)):
         for b in range(len(frags)):
             d, _ = cKDTree(np.asarray(frags[b].points_xyz, np.float64)).query(

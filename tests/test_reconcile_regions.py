@@ -153,6 +153,27 @@ def test_part_of_joins_a_part_of_another_shade_that_lies_all_on_its_parent():
     assert len(reconcile([monitor, alone], params)) == 2
 
 
+def test_a_piece_described_otherwise_joins_when_its_colour_and_brightness_agree_and_it_lies_all_on_it():
+    # A bottle's top tracked alone as 22 points: "an orange tall object about 6 cm tall" against the
+    # bottle's "0.26 m tall" look (cosine 0.79, below part_min_cosine), every point on the bottle, the
+    # same orange. One bottle. A white pillow on a black bed (one chromaticity, grey) stays apart, as
+    # does a piece whose look differs more, or any with the rule off.
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    bottle = _pfrag(0, _box_points([0, 0, 0.8], [0.08, 0.08, 1.08]), range(10), [1, 0, 0], [160, 82, 10])
+    top = _pfrag(1, _box_points([0, 0, 1.02], [0.08, 0.08, 1.08]), range(20, 30), [0.79, 0.613, 0], [172, 89, 10])
+    params = ReconcileParams(twin_min_overlap=0.0)
+    assert len(reconcile([bottle, top], params)) == 1
+    assert len(reconcile([bottle, top], ReconcileParams(twin_min_overlap=0.0, part_piece_min_cosine=0.8))) == 2
+    top.feature = np.array([0.6, 0.8, 0])
+    assert len(reconcile([bottle, top], params)) == 2
+    top.feature = np.array([0.79, 0.613, 0])
+    bottle.points_rgb[:], top.points_rgb[:] = [86, 86, 85], [177, 177, 177]  # black and white
+    assert len(reconcile([bottle, top], params)) == 2
+    top.points_rgb[:] = [95, 95, 94]  # a darker or lighter side of one black
+    assert len(reconcile([bottle, top], params)) == 1
+
+
 def test_part_of_keeps_chairs_side_by_side_and_mug_on_table_apart():
     # Two identical touching chairs seen together: only the shared edge is attached.
     chair_a = _box_points([0, 0, 0], [0.5, 0.5, 0.9])

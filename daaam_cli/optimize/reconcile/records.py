@@ -81,6 +81,14 @@ class ReconcileParams:
         "a corner of the box beside it), and the neighbour's colour is in its mean (0: colours always "
         "agree)."))
     part_min_cosine: float = field(default=0.8, metadata=doc("Part-of merge: minimum feature cosine."))
+    part_piece_min_cosine: float = field(default=0.7, metadata=doc(
+        "Part-of merge: a part whose colour agrees (part_max_chroma_diff) and which lies all on its parent "
+        "(part_whole_min_attached) joins with a feature cosine down to this: a bottle's top, 22 points "
+        "described as 'an orange tall object about 6 cm tall and 3 cm wide, on another object' (cosine "
+        "0.79 to the bottle's own look). At part_min_cosine or above: off."))
+    part_piece_max_brightness_ratio: float = field(default=1.3, metadata=doc(
+        "... and whose mean brightness (r + g + b) is within this factor of the parent's (chromaticity does "
+        "not tell a white pillow from the black bed it lies on)."))
     support_merge: bool = field(default=True, metadata=doc(
         "Support merge: a slender fragment standing on the floor whose top is attached to the "
         "underside of a wider fragment above it is a leg of that fragment (table and chair legs, "

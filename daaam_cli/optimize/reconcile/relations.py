@@ -45,7 +45,8 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             b = usable[ib]
             fb = fragments[b]
             cosine = feature_cosine(fa, fb)
-            if cosine < p.part_min_cosine:
+            loose = cosine < p.part_min_cosine  # a piece described otherwise: its colour, all on the parent
+            if cosine < min(p.part_min_cosine, p.part_piece_min_cosine):
                 continue
             slip = fragments_conflict(fa, fb, cp)  # allowed only between things of a size, outvoted, all on it
             if slip and (p.part_whole_min_attached > 1.0 or fragments_conflict(fa, fb, cp, alike=True)
@@ -56,8 +57,10 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             colours_agree = diff <= p.part_max_chroma_diff
             # another shade of the same look (a monitor's base in its shadow), lying all on it
             shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and cosine >= p.part_shade_min_cosine
+            if loose and not (colours_agree and _alike_brightness(fa, fb, p.part_piece_max_brightness_ratio)):
+                continue  # chromaticity alone does not tell white from black
             if colours_agree or shade or p.part_duplicate_min_share > 0:
-                candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade))
+                candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade or loose))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
     best: dict[int, tuple[float, int, bool]] = {}
@@ -74,6 +77,15 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     if outvoted is not None:
         outvoted.update(a for a, (_, _, slip) in best.items() if slip)
     return {a: b for a, (_, b, _) in sorted(best.items())}
+
+
+def _alike_brightness(a: FragmentRecord, b: FragmentRecord, max_ratio: float) -> bool:
+    """The mean brightness (r + g + b) of the two fragments' points within ``max_ratio`` of each
+    other (fragments without colours: alike)."""
+    if a.points_rgb is None or b.points_rgb is None or not len(a.points_rgb) or not len(b.points_rgb):
+        return True
+    la, lb = (max(float(np.asarray(f.points_rgb, np.float64).sum(axis=1).mean()), 1.0) for f in (a, b))
+    return max(la / lb, lb / la) <= max_ratio
 
 
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,

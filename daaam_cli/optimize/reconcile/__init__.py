@@ -16,11 +16,11 @@ inside the larger one's box (``part_min_box_inside``, with ``part_box_margin_m``
 colour agrees in chromaticity (``part_max_chroma_diff``; not needed when the larger lies mostly
 on the smaller, ``part_duplicate_min_share``: a second track of it that leaked onto a neighbour)
 and whose feature agrees (cosine ≥ ``part_min_cosine``; down to ``part_piece_min_cosine`` for a
-piece of the same colour and brightness lying all on it, described by its own small size) is a piece or a duplicate track of that
-fragment's surface — a table leg inside a whole-table fragment, a chair slat, the same shelf
-tracked twice, a mug's clean track inside its leaky one, a chair's seat and legs seen from
-behind. Each fragment joins
-at most its best such parent, so a part-of group is a tree whose every member lies on its
+piece of the same colour and brightness lying all on it, described by its own small size) is a
+piece or a duplicate track of that fragment's surface — a table leg inside a whole-table
+fragment, a chair slat, the same shelf tracked twice, a mug's clean track inside its leaky one, a
+chair's seat and legs seen from behind, a bottle's top. Each fragment joins at most its best such
+parent, so a part-of group is a tree whose every member lies on its
 parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
 its base near the top) stay apart. Part-of groups then enter the merging below as one
 fragment each.

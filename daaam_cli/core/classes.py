@@ -168,13 +168,18 @@ def add_weights(a: Mapping[Any, float], b: Mapping[Any, float]) -> dict[Any, flo
     return out
 
 
+def chromaticity(rgb: np.ndarray) -> np.ndarray:
+    """(N, 3) (r, g, b) / (r + g + b) of each colour (black: 0): colour without brightness,
+    which lighting and viewpoint change less."""
+    c = np.asarray(rgb, dtype=np.float64)
+    return c / np.maximum(c.sum(axis=-1, keepdims=True), 1.0)
+
+
 def mean_chromaticity(rgb: np.ndarray) -> np.ndarray | None:
-    """(r, g, b) / (r + g + b) averaged over the points (3,), or None without points: colour
-    without brightness, which lighting and viewpoint change less."""
+    """:func:`chromaticity` averaged over the points (3,), or None without points."""
     if len(rgb) == 0:
         return None
-    c = np.asarray(rgb, dtype=np.float64)
-    return (c / np.maximum(c.sum(axis=1, keepdims=True), 1.0)).mean(axis=0)
+    return chromaticity(rgb).mean(axis=0)
 
 
 class ClassTally:

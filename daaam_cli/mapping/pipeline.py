@@ -447,7 +447,8 @@ class MapStep:
 
         pts = [np.asarray(f.points_xyz, np.float64)[sample(f, lc.absence_sample_points)] for f in static]
         coloured = [(np.asarray(f.points_xyz, np.float64)[k], np.asarray(f.points_rgb)[k])
-                    for f in static for k in [sample(f, lc.absence_colour_sample_points)]]
+                    for f in static for k in [sample(f, lc.absence_colour_sample_points)]] \
+            if lc.absence_colour_change > 0 else None
         found = first_seen_empty(self._views, pts, np.array([f.last_stamp_ns for f in static], np.int64),
                                  min_share=lc.absence_min_share, min_votes=lc.absence_min_votes,
                                  every_s=lc.absence_every_s, through_margin_m=lc.motion_through_margin_m,

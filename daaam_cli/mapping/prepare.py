@@ -99,7 +99,7 @@ class FramePreparer:
         ticks: dict[str, float] = {}
         valid = int(np.count_nonzero(frame.depth_m > 0))
         segments = self.segmenter.segment(frame) if valid else []
-        small = getattr(self.segmenter, "last_sightings", None) if valid else None
+        small = getattr(self.segmenter, "last_sightings", None) if valid and self.cfg.sightings.enabled else None
         sightings = sightings_of(frame, [s.mask for s in small]) if small else []
         ticks["segment"] = time.perf_counter() - t
         t = time.perf_counter()

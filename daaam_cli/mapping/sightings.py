@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from daaam_cli.core.camera import backproject_pixels, transform_points
-from daaam_cli.core.classes import mean_chromaticity
+from daaam_cli.core.classes import chromaticity, mean_chromaticity
 from daaam_cli.core.config_fields import doc
 from daaam_cli.core.types import RGBDFrame
 
@@ -104,8 +104,7 @@ def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], po
     if not sample:
         return out
     pts_all, owner_all = np.concatenate(sample), np.concatenate(owner)
-    rgb_all = np.concatenate(colour)
-    chroma_all = rgb_all / np.maximum(rgb_all.sum(axis=1, keepdims=True), 1.0)  # each point's
+    chroma_all = chromaticity(np.concatenate(colour))  # each point's
     side = np.array([float(np.max(np.ptp(p, axis=0))) if len(p) else 0.0 for p in points_xyz])
     tree = cKDTree(pts_all)
     c_xyz = np.stack([s.centroid_xyz for s in sightings])

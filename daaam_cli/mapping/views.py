@@ -119,7 +119,7 @@ def _colour_votes(view: DepthView, uv: np.ndarray, z: np.ndarray, d: np.ndarray,
     most half of it (same)."""
     import cv2
 
-    from daaam_cli.core.classes import mean_chromaticity
+    from daaam_cli.core.classes import chromaticity
 
     cs = view.rgb_scale
     bu, bv = (uv[:, 0] // cs).astype(np.int64), (uv[:, 1] // cs).astype(np.int64)
@@ -136,15 +136,13 @@ def _colour_votes(view: DepthView, uv: np.ndarray, z: np.ndarray, d: np.ndarray,
     keep = inside[bv - v0, bu - u0] > 0
     if not keep.any():
         return 0, 0
-    block = bv[keep] * wc + bu[keep]
-    changed = same = 0
-    for b in np.unique(block):
-        mine = mean_chromaticity(rgb[keep][block == b])
-        seen = mean_chromaticity(view.rgb_small[b // wc, b % wc][None].astype(np.float64))
-        diff = float(np.abs(mine - seen).max())
-        changed += diff > change
-        same += diff <= 0.5 * change
-    return changed, same
+    blocks, at = np.unique(bv[keep] * wc + bu[keep], return_inverse=True)
+    count = np.bincount(at, minlength=blocks.size)[:, None]
+    mine = np.stack([np.bincount(at, weights=c, minlength=blocks.size) for c in chromaticity(rgb[keep]).T],
+                    axis=1) / count  # each block's mean chromaticity of the points in it
+    seen = chromaticity(view.rgb_small.reshape(-1, 3)[blocks])
+    diff = np.abs(mine - seen).max(axis=1)
+    return int(np.count_nonzero(diff > change)), int(np.count_nonzero(diff <= 0.5 * change))
 
 
 def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_seen_ns: np.ndarray, *,

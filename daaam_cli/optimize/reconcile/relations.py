@@ -31,6 +31,13 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
         return {}
     sets = sets or PointSets(fragments)
     chroma = {k: chroma_of(fragments[k].points_rgb) for k in usable}
+    light: dict[int, float | None] = {}  # mean brightness, for the few parts that need it
+
+    def brightness(k: int) -> float | None:
+        if k not in light:
+            light[k] = mean_brightness(fragments[k].points_rgb)
+        return light[k]
+
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
     size = np.array([len(fragments[k].points_xyz) for k in usable])
@@ -57,7 +64,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             colours_agree = diff <= p.part_max_chroma_diff
             # another shade of the same look (a monitor's base in its shadow), lying all on it
             shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and cosine >= p.part_shade_min_cosine
-            if loose and not (colours_agree and _alike_brightness(fa, fb, p.part_piece_max_brightness_ratio)):
+            if loose and not (colours_agree and _alike(brightness(a), brightness(b), p.part_piece_max_brightness_ratio)):
                 continue  # chromaticity alone does not tell white from black
             if colours_agree or shade or p.part_duplicate_min_share > 0:
                 candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade or loose))
@@ -79,13 +86,16 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     return {a: b for a, (_, b, _) in sorted(best.items())}
 
 
-def _alike_brightness(a: FragmentRecord, b: FragmentRecord, max_ratio: float) -> bool:
-    """The mean brightness (r + g + b) of the two fragments' points within ``max_ratio`` of each
-    other (fragments without colours: alike)."""
-    if a.points_rgb is None or b.points_rgb is None or not len(a.points_rgb) or not len(b.points_rgb):
-        return True
-    la, lb = (max(float(np.asarray(f.points_rgb, np.float64).sum(axis=1).mean()), 1.0) for f in (a, b))
-    return max(la / lb, lb / la) <= max_ratio
+def mean_brightness(rgb: np.ndarray | None) -> float | None:
+    """Mean r + g + b of the colours (at least 1), or None without any."""
+    if rgb is None or not len(rgb):
+        return None
+    return max(float(np.asarray(rgb, np.float64).sum(axis=1).mean()), 1.0)
+
+
+def _alike(la: float | None, lb: float | None, max_ratio: float) -> bool:
+    """Two mean brightnesses within ``max_ratio`` of each other (an unknown one: alike)."""
+    return la is None or lb is None or max(la / lb, lb / la) <= max_ratio
 
 
 def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,

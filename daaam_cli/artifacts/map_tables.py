@@ -19,8 +19,8 @@ OBS_FORMAT, FRAG_FORMAT, PLACES_FORMAT, EDGES_FORMAT, TRAJ_FORMAT = (
     "daaam.map.observations", "daaam.map.fragments", "daaam.map.places", "daaam.map.place_edges",
     "daaam.map.trajectory")
 CLASS_VOTES_FORMAT, BOX_GROUPS_FORMAT = "daaam.map.class_votes", "daaam.map.box_groups"
-SCHEMA_VERSION = "1.4"  # 1.1: place_edges via / length_m; 1.2: class_votes, box_groups; 1.3: absent_since_ns;
-# 1.4: sighting_stamps_ns
+SCHEMA_VERSION = "1.5"  # 1.1: place_edges via / length_m; 1.2: class_votes, box_groups; 1.3: absent_since_ns;
+# 1.4: sighting_stamps_ns; 1.5: depthless
 MAJOR = 1
 
 
@@ -48,6 +48,7 @@ def fragments_schema() -> Any:
         ("trajectory_stamp_ns", pa.list_(pa.int64())), ("trajectory_xyz", pa.list_(pa.float64())),
         ("num_points", pa.int32()), ("points_xyz_f32", pa.binary()), ("points_rgb_u8", pa.binary()),
         ("gt_id", pa.int32()), ("absent_since_ns", pa.int64()), ("sighting_stamps_ns", pa.list_(pa.int64())),
+        ("depthless", pa.bool_()),
     ])
 
 

@@ -548,6 +548,39 @@ map:
     min_area_px: 150
     # A tracked mask votes for a box when (mask share inside) × (box share covered) is at least this.
     vote_min_overlap: 0.2
+  # Objects the depth has nothing of (a steel sink, a lit screen): placed where the rays through their
+  # detection boxes meet.
+  depthless:
+    # Make objects of detections the depth has nothing of (a steel sink, a black screen), where the
+    # rays through their boxes from several views meet.
+    enabled: true
+    # Detections at least this confident give rays.
+    min_score: 0.3
+    # A box gives a ray when at most this share of its pixels has depth ...
+    max_depth_share: 0.4
+    # ... at most this share of them is held by the frame's tracked segments ...
+    max_claimed: 0.3
+    # ... and it keeps this many pixels from the image border (a cut box's centre is not the
+    # object's).
+    border_px: 3
+    # An object needs the rays of at least this many frames ...
+    min_views: 5
+    # ... the two furthest apart at least this many degrees apart (the range along parallel rays is
+    # unknown).
+    min_parallax_deg: 5.0
+    # A ray passes through the object when it comes this close to its point ...
+    ray_tolerance_m: 0.05
+    # ... plus this much per metre of range (a box's centre is a few pixels off), metres per metre.
+    ray_tolerance_per_m: 0.03
+    # The point lies within this range of every camera.
+    max_range_m: 8.0
+    # ... and its box, at the point's range, is within this factor of the median size across of the
+    # point's rays (one object has one size).
+    max_size_ratio: 1.6
+    # Pairs of rays tried per object sought (all pairs, when there are fewer).
+    hypotheses: 400
+    # The stand-in surface: this many × this many points.
+    grid: 16
   # Process every n-th ingested frame.
   frame_stride: 1
   # Map workers: 1 prepares each frame in this process; 2 decodes, segments and detects the next

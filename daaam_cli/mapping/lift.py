@@ -73,6 +73,7 @@ class Fragment:
     trajectory_stamp_ns: np.ndarray | None = None  # (K,) int64, dynamic fragments only
     trajectory_xyz: np.ndarray | None = None  # (K, 3) float64, smoothed centroids
     motion_votes: tuple[int, int] | None = None  # motion check (through, consistent); None: not tested
+    depthless: bool = False  # placed by triangulating detections, not from depth (mapping.depthless)
 
     @property
     def num_points(self) -> int:

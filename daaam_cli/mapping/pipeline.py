@@ -19,6 +19,7 @@ import numpy as np
 from daaam_cli.core.classes import ClassTally, ClassVoteParams, classes_conflict, mask_votes
 from daaam_cli.core.types import RGBDFrame
 from daaam_cli.mapping.background import BackgroundVolume
+from daaam_cli.mapping.depthless import BoxRay, box_rays, depthless_fragment, triangulate
 from daaam_cli.mapping.detections import box_members, group_votes
 from daaam_cli.mapping.freespace import FreeSpaceGrid
 from daaam_cli.mapping.lift import Fragment, FragmentAccumulator
@@ -80,6 +81,7 @@ class MapResult:
     sightings: int = 0  # segments too small to track (mapping.sightings), assigned or not
     revisit_joins: int = 0  # retired tracks folded into the finished track of their surface
     glimpses_taken_in: int = 0  # of those, joins that took in an earlier glimpse of the surface
+    depthless: int = 0  # fragments placed by triangulating detections the depth had nothing of
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
         ids = [r.gt_id for r in self.observations if r.track_id == fragment.track_id and r.gt_id >= 0]
@@ -154,6 +156,7 @@ class MapStep:
         self._tally = ClassTally()  # the detector's votes by track id, for the revisit test
         self._members: dict[int, list[int]] = {}  # track id → the tracks folded into it (and itself)
         self._last_sure = np.zeros(0, bool)  # which of the latest detections guided the segments (the preparer's)
+        self.box_rays: list[BoxRay] = []  # detections the depth has nothing of (mapping.depthless)
 
     def _tick(self, name: str, start: float) -> float:
         now = time.perf_counter()
@@ -202,6 +205,9 @@ class MapStep:
                                        -1 if seg.gt_id is None else int(seg.gt_id)))
             exclude |= seg.mask
         self.rows.extend(rows)
+        if dets is not None and len(dets):
+            self.box_rays.extend(box_rays(frame, dets.boxes_xyxy, dets.class_ids, dets.scores, exclude,
+                                          self.cfg.depthless))
         now = time.perf_counter()
         self.timings_ms["lift"][-1] += (now - t) * 1e3  # after the preparer's part (the masks' voxels)
         t = now
@@ -412,8 +418,35 @@ class MapStep:
         result.sighting_stamps_ns = {f.fragment_id: s for f, s in zip(static, stamps, strict=True) if s.size}
         result.sightings = len(sightings)
         self._tick("sightings", t)
-        result.timings_ms = dict(self.timings_ms)  # with the end's own steps (absence, sightings)
+        t = time.perf_counter()
+        self._add_depthless(result)
+        self._tick("depthless", t)
+        result.timings_ms = dict(self.timings_ms)  # with the end's own steps (absence, sightings, depthless)
         return result
+
+    def _add_depthless(self, result: MapResult) -> None:
+        """The objects the depth has nothing of, triangulated from their detections' rays, as
+        fragments with one observation (its box) and one class vote per view."""
+        from daaam_cli.artifacts.map_tables import encode_mask
+
+        objects = triangulate(self.box_rays, self.cfg.depthless) if self.cfg.depthless.enabled else []
+        next_fid = max((f.fragment_id for f in result.fragments), default=-1) + 1
+        next_tid = max([r.track_id for r in result.observations] + [f.track_id for f in result.fragments],
+                       default=-1) + 1
+        for k, obj in enumerate(objects):
+            frag = depthless_fragment(obj, next_fid + k, next_tid + k)
+            result.fragments.append(frag)
+            result.track_to_fragment[frag.track_id] = frag.fragment_id
+            for ray in obj.rays:
+                x0, y0, x1, y1 = ray.box_xyxy
+                mask = np.zeros((y1, x1), bool)
+                mask[y0:y1, x0:x1] = True
+                box, png = encode_mask(mask, np.asarray(ray.box_xyxy))
+                result.observations.append(ObservationRow(
+                    ray.frame_index, ray.stamp_ns, frag.track_id, np.asarray(ray.box_xyxy, np.float32),
+                    (x1 - x0) * (y1 - y0), ray.score, np.asarray(obj.position_xyz, np.float64), box, png, -1))
+                result.class_votes.append((frag.fragment_id, ray.frame_index, ray.class_id, ray.score, ray.score, 1.0))
+        result.depthless = len(objects)
 
     def _glimpse_sightings(self, track_to_fragment: dict[int, int]) -> list[Sighting]:
         """The observations of the glimpses no track took in (too short to be fragments, their

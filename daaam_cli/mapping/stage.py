@@ -73,6 +73,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "absent_since_ns": [result.absent_since_ns.get(f.fragment_id) for f in frags],
         "sighting_stamps_ns": [result.sighting_stamps_ns.get(f.fragment_id, np.zeros(0, np.int64)).tolist()
                                for f in frags],
+        "depthless": [bool(f.depthless) for f in frags],
     }, schema=mt.fragments_schema()), _header(mt.FRAG_FORMAT, cfg_hash))
     pr = result.places
     places_extra = {"up_world": np.asarray(pr.up_world).tolist(), "up_source": pr.up_source,
@@ -142,6 +143,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "sightings": result.sightings,
         "sightings_assigned": int(sum(len(v) for v in result.sighting_stamps_ns.values())),
         "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),
+        "depthless_fragments": result.depthless,
         "dynamic_rejected": sum(f.motion_votes is not None and not f.is_dynamic for f in frags),
         "floor_fragments_dropped": result.floor_fragments_dropped,
         "places": len(pr.places),

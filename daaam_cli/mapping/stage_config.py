@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from daaam_cli.core.config_fields import doc
 from daaam_cli.mapping.background import BackgroundConfig
 from daaam_cli.mapping.config import SegmenterConfig, TrackerConfig
+from daaam_cli.mapping.depthless import DepthlessConfig
 from daaam_cli.mapping.detections import MapDetectorConfig
 from daaam_cli.mapping.freespace import FreeSpaceConfig
 from daaam_cli.mapping.lift import LiftConfig
@@ -33,6 +34,9 @@ class MapConfig:
     detector: MapDetectorConfig = field(default_factory=MapDetectorConfig, metadata=doc(
         "The object detector on every n-th frame: its boxes split, carve and group segments, and tracks vote "
         "for their classes."))
+    depthless: DepthlessConfig = field(default_factory=DepthlessConfig, metadata=doc(
+        "Objects the depth has nothing of (a steel sink, a lit screen): placed where the rays through their "
+        "detection boxes meet."))
     frame_stride: int = field(default=1, metadata=doc("Process every n-th ingested frame."))
     workers: int = field(default=0, metadata=doc(
         "Map workers: 1 prepares each frame in this process; 2 decodes, segments and detects the next "

@@ -207,8 +207,12 @@ def test_part_of_joins_a_clean_track_to_its_leaky_twin_whatever_the_leak_s_colou
     from daaam_cli.optimize.reconcile import ReconcileParams
 
     assert len(reconcile([clean, leaky], ReconcileParams(twin_min_overlap=0.0))) == 1  # part-of alone
-    # Without that exception (0) the colours must agree overall, and they do not.
-    assert len(reconcile([clean, leaky], ReconcileParams(part_duplicate_min_share=0.0, twin_min_overlap=0.0))) == 2
+    # The clean track lies all on the leaky one, with its colour there and the leaky track's own
+    # median colour: that joins them too. Without both exceptions (0; above 1: parts must lie all on
+    # their parent for nothing) the colours must agree overall, and they do not.
+    assert len(reconcile([clean, leaky], ReconcileParams(part_duplicate_min_share=0.0, twin_min_overlap=0.0))) == 1
+    assert len(reconcile([clean, leaky], ReconcileParams(part_duplicate_min_share=0.0, twin_min_overlap=0.0,
+                                                         part_whole_min_attached=1.5))) == 2
 
 
 def test_a_second_look_joins_an_object_whose_part_was_seen_with_it():
@@ -369,3 +373,59 @@ def test_point_shares_are_exact_where_they_matter():
             for least in (0.3, 0.8):  # exact when at least `least`, else some value below it
                 got = sets.share_near(a, b, 0.1, at_least=least)
                 assert got == exact if exact >= least else got < least
+
+
+def _table(x1=0.6, rgb=(238, 126, 19)):
+    """A table's track: its top from x 0 to ``x1`` and two legs, orange, seen in frames 0-9."""
+    pts = np.vstack([_box_points([0, 0, 0.72], [x1, 0.6, 0.76]),
+                     *(_box_points([x, 0, 0], [x + 0.06, 0.06, 0.72]) for x in (0.0, x1 - 0.06))])
+    return _pfrag(0, pts, range(10), [1, 0, 0], rgb)
+
+
+def test_the_rest_of_a_table_top_beside_the_table_s_track_joins_it():
+    # The table's track covered its top up to x 0.6; another track, seen in the same frames, the
+    # rest of the top (x 0.6-1.0): flat, in the top's plane, of its colour, touching it along one
+    # edge only (too little for part-of): one table. (x 0.6-0.84: a parent has more points than its part.)
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    rest = _pfrag(1, _box_points([0.62, 0.1, 0.72], [0.84, 0.3, 0.74]), range(10), [1, 0, 0], [238, 126, 19])
+    up = np.array([0.0, 0.0, 1.0])
+    assert len(reconcile([_table(), rest], up_world=up, floor_height_m=0.0)) == 1
+    assert len(reconcile([_table(), rest], ReconcileParams(coplanar_min_attached=0.0), up_world=up,
+                         floor_height_m=0.0)) == 2
+    # in another colour (a blue tray beside it), raised out of the plane (a shelf board 10 cm above)
+    # or not flat (a cabinet of the table's colour and height beside it), it stays apart
+    blue = _pfrag(1, _box_points([0.62, 0.1, 0.72], [0.84, 0.3, 0.74]), range(10), [1, 0, 0], [30, 60, 200])
+    board = _pfrag(1, _box_points([0.62, 0.1, 0.82], [0.84, 0.3, 0.84]), range(10), [1, 0, 0], [238, 126, 19])
+    cabinet = _pfrag(1, _box_points([1.02, 0, 0.0], [1.24, 0.6, 0.75]), range(10), [1, 0, 0], [238, 126, 19])
+    for other in (blue, board, cabinet):
+        assert len(reconcile([_table(1.0), other] if other is cabinet else [_table(), other], up_world=up,
+                             floor_height_m=0.0)) == 2
+    # nor does a neighbour of its size (two magazines side by side): the parent spreads twice as wide
+    magazine = _pfrag(0, _box_points([0.0, 0.1, 0.72], [0.3, 0.3, 0.74]), range(10), [1, 0, 0], [238, 126, 19])
+    other = _pfrag(1, _box_points([0.32, 0.1, 0.72], [0.56, 0.3, 0.74]), range(10), [1, 0, 0], [238, 126, 19])
+    assert len(reconcile([magazine, other], up_world=up, floor_height_m=0.0)) == 2
+    assert len(reconcile([magazine, other], ReconcileParams(coplanar_min_parent_ratio=1.0), up_world=up,
+                         floor_height_m=0.0)) == 1
+
+
+def test_a_leaky_track_of_a_table_top_joins_the_table_and_the_box_it_took_in_stays_a_box():
+    # A second track of the table's top (frames 0-9, with the table) that took in a corner of the
+    # blue box on it: its mean colour is the box's and the table's mixed, its median the table's,
+    # and it lies all on the table: part of the table. The box keeps its own track.
+    from daaam_cli.core.classes import mean_chromaticity
+
+    table = _table(1.0)
+    top = _box_points([0.0, 0.0, 0.76], [0.5, 0.6, 0.76])  # the top face the table track also holds
+    box_pts = _box_points([0.1, 0.1, 0.78], [0.4, 0.4, 0.84])
+    corner = box_pts[(box_pts[:, 0] < 0.15) & (box_pts[:, 2] < 0.81)]  # what the leaky track took in
+    leaky = _pfrag(1, np.vstack([top, corner]), range(10), [0.95, 0.3, 0], [238, 126, 19])  # not a shade
+    leaky.points_rgb[len(top):] = [30, 60, 200]
+    assert 0.05 < len(corner) / len(leaky.points_xyz) < 0.1
+    assert np.abs(mean_chromaticity(leaky.points_rgb) - mean_chromaticity(table.points_rgb)).max() > 0.04
+    box = _pfrag(2, box_pts, range(10), [0.9, 0.3, 0], [30, 60, 200])
+    out = reconcile([table, leaky, box])
+    assert sorted(o.fragment_ids for o in out) == [[0, 1], [2]]
+    from daaam_cli.optimize.reconcile import ReconcileParams
+
+    assert len(reconcile([table, leaky, box], ReconcileParams(part_whole_min_attached=1.5))) == 3  # by mean colour

@@ -19,7 +19,11 @@ and whose feature agrees (cosine ≥ ``part_min_cosine``; down to ``part_piece_m
 piece of the same colour and brightness lying all on it, described by its own small size) is a
 piece or a duplicate track of that fragment's surface — a table leg inside a whole-table
 fragment, a chair slat, the same shelf tracked twice, a mug's clean track inside its leaky one, a
-chair's seat and legs seen from behind, a bottle's top. Each fragment joins at most its best such
+chair's seat and legs seen from behind, a bottle's top. A fragment lying all on a larger one
+(``part_whole_min_attached``) whose *median* colour and brightness are the larger one's beneath
+it, and whose median chromaticity is the larger one's own, joins it whatever its mean colour: a
+leaky track of a table top that took in some of the book on it (the book's own track, lying on
+that leaky track, has the colour beneath it but not the track's own). Each fragment joins at most its best such
 parent, so a part-of group is a tree whose every member lies on its
 parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
 its base near the top) stay apart. Part-of groups then enter the merging below as one
@@ -36,7 +40,11 @@ the union of the observation timelines, and the trajectory of dynamic fragments;
 and feature are the fragments' weighted by surface (points), its current description the
 latest of its largest recent fragment.
 
-With the floor known, a *support* merge also joins legs to what they hold up (see
+With the up direction known, a *coplanar* merge joins a flat piece to the larger horizontal
+surface it continues (:func:`coplanar_parents`): the rest of a table top beside the table's
+track, touching it along an edge, at its height, of its colour, brightness and look, the table
+spreading at least twice as wide there (two magazines side by side stay two). With the floor
+known, a *support* merge also joins legs to what they hold up (see
 :func:`support_parents`). A *twin* merge joins two fragments that are one surface tracked
 twice (:func:`surface_twins`): their points coincide both ways, their sizes and colours agree,
 whatever their descriptions say and whether or not they were seen together. This is what keeps
@@ -67,7 +75,7 @@ the other's (``same_class_min_inside``): two tracks of one chair, its back and i
 
 Layout: :mod:`.records` (the fragment's record, the thresholds, the merged object),
 :mod:`.points` (boxes, features, colour and the points' nearness), :mod:`.relations` (part-of,
-twins, support, same-class overlaps) and :mod:`.merge` (the agglomerative merge and the objects).
+coplanar pieces, twins, support, same-class overlaps) and :mod:`.merge` (the agglomerative merge and the objects).
 """
 
 from daaam_cli.optimize.reconcile.merge import compatible, merge_candidates, reconcile
@@ -80,10 +88,10 @@ from daaam_cli.optimize.reconcile.records import (
     class_name_of,
     moving_class_trajectory,
 )
-from daaam_cli.optimize.reconcile.relations import part_of_parents, support_parents, surface_twins
+from daaam_cli.optimize.reconcile.relations import coplanar_parents, part_of_parents, support_parents, surface_twins
 
 __all__ = [
     "DYNAMIC_CLASSES", "FragmentRecord", "MergedObject", "PointSets", "ReconcileParams", "box_iou_3d",
-    "class_name_of", "compatible", "feature_cosine", "merge_candidates", "merge_intervals",
+    "class_name_of", "compatible", "coplanar_parents", "feature_cosine", "merge_candidates", "merge_intervals",
     "moving_class_trajectory", "part_of_parents", "reconcile", "support_parents", "surface_twins",
 ]

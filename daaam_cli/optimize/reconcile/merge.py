@@ -19,6 +19,7 @@ from daaam_cli.optimize.reconcile.points import (
 )
 from daaam_cli.optimize.reconcile.records import FragmentRecord, MergedObject, ReconcileParams, class_name_of
 from daaam_cli.optimize.reconcile.relations import (
+    coplanar_parents,
     join_same_class_overlaps,
     part_of_parents,
     support_parents,
@@ -128,6 +129,9 @@ def reconcile(fragments: list[FragmentRecord], params: ReconcileParams | None = 
     sets = PointSets(fragments)
     outvoted: set[int] = set()  # parts whose class their parent outvotes (all their points on it)
     joins = part_of_parents(fragments, p, class_params, sets, outvoted)
+    if up_world is not None:
+        for a, b in coplanar_parents(fragments, up_world, p, class_params, sets).items():
+            joins.setdefault(a, b)
     legs: set[int] = set()  # fragments joined as the legs (or pole) of what they hold up
     if up_world is not None and floor_height_m is not None:
         for a, b in support_parents(fragments, up_world, floor_height_m, p, class_params, sets).items():

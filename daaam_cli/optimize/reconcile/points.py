@@ -109,6 +109,15 @@ class PointSets:
         self._shares[(a, b, distance_m)] = (share, at_least)
         return share
 
+    def near(self, b: int, a: int, distance_m: float) -> np.ndarray:
+        """Indices of b's points within ``distance_m`` of one of a's points."""
+        pts = self.points(b)
+        idx = np.flatnonzero(self.in_reach(pts, a, distance_m))
+        if not idx.size:
+            return idx
+        d, _ = self.tree(a).query(pts[idx], distance_upper_bound=distance_m)
+        return idx[np.isfinite(d)]
+
     def share_of(self, pts: np.ndarray, b: int, distance_m: float, at_least: float = 0.0) -> float:
         """Share of these points within ``distance_m`` of one of b's points: exact when it is at
         least ``at_least``, else some value below ``at_least``. Only the points within reach of

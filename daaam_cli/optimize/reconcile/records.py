@@ -89,6 +89,20 @@ class ReconcileParams:
     part_piece_max_brightness_ratio: float = field(default=1.3, metadata=doc(
         "... and whose mean brightness (r + g + b) is within this factor of the parent's (chromaticity does "
         "not tell a white pillow from the black bed it lies on)."))
+    coplanar_min_attached: float = field(default=0.05, metadata=doc(
+        "Coplanar merge: a flat piece joins a larger fragment's horizontal surface beside it when at least this "
+        "share of its points lie within part_attach_distance_m of the parent's points at its height, their "
+        "colours, brightness and features agreeing as for a piece (part_max_chroma_diff, "
+        "part_piece_max_brightness_ratio, part_min_cosine): the rest of a table top that the table's track did "
+        "not cover touches the table along an edge (7-45 % of its points), not all over (0: off)."))
+    coplanar_min_parent_ratio: float = field(default=2.0, metadata=doc(
+        "Coplanar merge: the parent's surface at the piece's height is at least this many times as wide as the "
+        "piece (largest horizontal side): a surface the piece continues, not a neighbour of its size (two "
+        "magazines side by side on the 7-Scenes table)."))
+    coplanar_max_thickness_m: float = field(default=0.03, metadata=doc(
+        "Coplanar merge: a piece is flat, at most this tall (2-98 % of its points), metres ..."))
+    coplanar_height_tol_m: float = field(default=0.02, metadata=doc(
+        "... and the parent's surface is its points within this height of the piece's median height, metres."))
     support_merge: bool = field(default=True, metadata=doc(
         "Support merge: a slender fragment standing on the floor whose top is attached to the "
         "underside of a wider fragment above it is a leg of that fragment (table and chair legs, "

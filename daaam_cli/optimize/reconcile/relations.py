@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, classes_conflict
+from daaam_cli.core.classes import CLASS_MAX_SIZE_M, ClassVoteParams, chromaticity, classes_conflict
 from daaam_cli.core.geometry import horizontal_basis
 from daaam_cli.optimize.reconcile.points import PointSets, chroma_of, feature_cosine, inside_shares
 from daaam_cli.optimize.reconcile.records import FragmentRecord, ReconcileParams, class_name_of
@@ -31,12 +31,29 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
         return {}
     sets = sets or PointSets(fragments)
     chroma = {k: chroma_of(fragments[k].points_rgb) for k in usable}
+
     light: dict[int, float | None] = {}  # mean brightness, for the few parts that need it
 
     def brightness(k: int) -> float | None:
         if k not in light:
             light[k] = mean_brightness(fragments[k].points_rgb)
         return light[k]
+
+    def alike_where_attached(a: int, b: int) -> bool:
+        """Whether part a lies all on parent b (``part_whole_min_attached``) and has, in its median
+        colour and brightness, b's colour beneath it, and b's own chromaticity: a leaky track of a table top
+        that took in some of the book on it, whose mean colour the book moves. (The book's own track
+        lying on the table track that leaked onto it has the colour beneath it, not the table's.)"""
+        d = p.part_attach_distance_m
+        if p.part_whole_min_attached > 1.0 or sets.share_near(a, b, d, at_least=p.part_whole_min_attached) < \
+                p.part_whole_min_attached:
+            return False
+        rgb_a, rgb_b = fragments[a].points_rgb, fragments[b].points_rgb
+        under = sets.near(b, a, d)
+        if rgb_a is None or rgb_b is None or not len(rgb_a) or not under.size:
+            return False
+        look_a, beneath, whole = _median_look(rgb_a), _median_look(np.asarray(rgb_b)[under]), _median_look(rgb_b)
+        return _looks_alike(look_a, beneath, p) and bool(np.abs(look_a[0] - whole[0]).max() <= p.part_max_chroma_diff)
 
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
     hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
@@ -64,10 +81,14 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             colours_agree = diff <= p.part_max_chroma_diff
             # another shade of the same look (a monitor's base in its shadow), lying all on it
             shade = not colours_agree and diff <= 2 * p.part_max_chroma_diff and cosine >= p.part_shade_min_cosine
-            if loose and not (colours_agree and _alike(brightness(a), brightness(b), p.part_piece_max_brightness_ratio)):
+            # the colour beneath it, where its mean is another's (a leaky track): lying all on it
+            beneath = not (colours_agree or shade) and alike_where_attached(a, b)
+            if loose and not ((colours_agree and _alike(brightness(a), brightness(b), p.part_piece_max_brightness_ratio))
+                              or beneath):
                 continue  # chromaticity alone does not tell white from black
-            if colours_agree or shade or p.part_duplicate_min_share > 0:
-                candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade or loose))
+            if colours_agree or shade or beneath or p.part_duplicate_min_share > 0:
+                candidates.setdefault(b, []).append((a, colours_agree or shade or beneath, slip,
+                                                     slip or shade or loose or beneath))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
     best: dict[int, tuple[float, int, bool]] = {}
@@ -91,6 +112,24 @@ def mean_brightness(rgb: np.ndarray | None) -> float | None:
     if rgb is None or not len(rgb):
         return None
     return max(float(np.asarray(rgb, np.float64).sum(axis=1).mean()), 1.0)
+
+
+def _across(points: np.ndarray, plane: np.ndarray) -> float:
+    """Largest horizontal side (2-98 % of the points along the plane's two axes), metres."""
+    ab = points @ plane.T
+    lo, hi = np.percentile(ab, [2.0, 98.0], axis=0)
+    return float(np.max(hi - lo))
+
+
+def _median_look(rgb: np.ndarray) -> tuple[np.ndarray, float]:
+    """(median chromaticity (3,), median brightness r + g + b, at least 1) of the colours."""
+    rgb = np.asarray(rgb, np.float64)
+    return np.median(chromaticity(rgb), axis=0), max(float(np.median(rgb.sum(axis=1))), 1.0)
+
+
+def _looks_alike(a: tuple[np.ndarray, float], b: tuple[np.ndarray, float], p: ReconcileParams) -> bool:
+    return bool(np.abs(a[0] - b[0]).max() <= p.part_max_chroma_diff) and _alike(a[1], b[1],
+                                                                              p.part_piece_max_brightness_ratio)
 
 
 def _alike(la: float | None, lb: float | None, max_ratio: float) -> bool:
@@ -153,6 +192,71 @@ def surface_twins(fragments: list[FragmentRecord], p: ReconcileParams,
 
 def fragments_conflict(a: FragmentRecord, b: FragmentRecord, cp: ClassVoteParams | None, alike: bool = False) -> bool:
     return classes_conflict(a.class_weights, b.class_weights, cp, alike)
+
+
+def coplanar_parents(fragments: list[FragmentRecord], up_world: np.ndarray, p: ReconcileParams,
+                     cp: ClassVoteParams | None = None, sets: PointSets | None = None) -> dict[int, int]:
+    """Index of each flat piece's parent surface (the coplanar merge); absent when none. A piece is
+    flat (at most ``coplanar_max_thickness_m`` of height, 2-98 %) and lies in a horizontal surface
+    of a larger fragment beside it: at least ``coplanar_min_attached`` of its points within
+    ``part_attach_distance_m`` of the parent's points at its height (``coplanar_height_tol_m``),
+    the parent holding at least as many points at that height as the piece, spread at least
+    ``coplanar_min_parent_ratio`` times as wide as the piece (two books side by side are two),
+    their colours (mean chromaticity, ``part_max_chroma_diff``) and brightness there
+    (``part_piece_max_brightness_ratio``) and their features (``part_min_cosine``) agreeing and
+    their classes not conflicting: the rest of a table top that the table's track did not cover,
+    which touches it along an edge rather than lying on it. A book on the table stands out of the
+    plane by its thickness; one of another colour differs in colour."""
+    if p.coplanar_min_attached <= 0:
+        return {}
+    up = np.asarray(up_world, dtype=np.float64)
+    up = up / max(np.linalg.norm(up), 1e-12)
+    sets = sets or PointSets(fragments)
+    usable = [k for k, f in enumerate(fragments) if not f.dynamic and f.points_xyz is not None
+              and len(f.points_xyz) >= 10 and f.feature is not None]
+    if len(usable) < 2:
+        return {}
+    lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
+    hi = np.stack([fragments[k].bbox_max_xyz for k in usable])
+    size = np.array([len(fragments[k].points_xyz) for k in usable])
+    heights = {k: sets.points(k) @ up for k in usable}
+    plane = horizontal_basis(up)
+    parents: dict[int, int] = {}
+    for ia, a in enumerate(usable):
+        h2, level, h98 = np.percentile(heights[a], [2.0, 50.0, 98.0])
+        if h98 - h2 > p.coplanar_max_thickness_m:
+            continue
+        fa = fragments[a]
+        across_a = _across(sets.points(a), plane)
+        best: tuple[float, int] | None = None
+        reach = p.part_attach_distance_m
+        touch = ((lo <= hi[ia] + reach) & (hi >= lo[ia] - reach)).all(axis=1)  # the boxes touch
+        for ib in np.flatnonzero((size > size[ia]) & touch):
+            b = usable[ib]
+            fb = fragments[b]
+            in_plane = np.flatnonzero(np.abs(heights[b] - level) <= p.coplanar_height_tol_m)
+            if in_plane.size < size[ia] or feature_cosine(fa, fb) < p.part_min_cosine or fragments_conflict(fa, fb, cp):
+                continue
+            if _across(sets.points(b)[in_plane], plane) < p.coplanar_min_parent_ratio * across_a:
+                continue  # a surface this piece continues, not a neighbour of its size (two books side by side)
+            ca, cb = chroma_of(fa.points_rgb), chroma_of(np.asarray(fb.points_rgb)[in_plane])
+            if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
+                continue
+            from scipy.spatial import cKDTree
+
+            plane_pts = sets.points(b)[in_plane]
+            d, near = cKDTree(plane_pts).query(sets.points(a), distance_upper_bound=p.part_attach_distance_m)
+            touching = np.isfinite(d)
+            attached = float(touching.mean())
+            if attached < p.coplanar_min_attached or (best is not None and attached <= best[0]):
+                continue
+            beside = np.asarray(fb.points_rgb)[in_plane[np.unique(near[touching])]]
+            if not _alike(mean_brightness(fa.points_rgb), mean_brightness(beside), p.part_piece_max_brightness_ratio):
+                continue
+            best = (attached, b)
+        if best is not None:
+            parents[a] = best[1]
+    return parents
 
 
 def support_parents(fragments: list[FragmentRecord], up_world: np.ndarray, floor_height_m: float,

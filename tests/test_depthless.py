@@ -184,3 +184,28 @@ def test_the_7scenes_sink_the_depth_has_nothing_of_is_placed_by_its_rays():
     labelled = np.array([-1.209, -0.767, 2.827])  # eval_real's back-projection of the click on frame 600
     assert np.linalg.norm(found[0].position_xyz - labelled) < 0.15
     assert {r.frame_index for r in found[0].rays} <= {*range(201, 235), *range(585, 619)}
+
+
+def test_a_depthless_object_keeps_its_flag_in_the_scene_graph_its_schema_graphml_and_the_tools():
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    from daaam_cli.core.scene_graph import ObjectNode, SceneGraph
+    from daaam_cli.export.formats import to_networkx
+    from daaam_cli.query import tools
+
+    sink = ObjectNode(0, "a white sink", SINK_XYZ, SINK_XYZ - 0.2, SINK_XYZ + 0.2, 6.7, 20.6, [(6.7, 20.6)],
+                      class_name="sink", class_score=1.0, class_votes={"sink": 4.0}, depthless=True)
+    mug = ObjectNode(1, "a white cup", np.zeros(3), -np.ones(3) * 0.05, np.ones(3) * 0.05, 0.0, 3.0, [(0.0, 3.0)])
+    graph = SceneGraph([sink, mug], [], [], [], [])
+    data = json.loads(json.dumps(graph.to_dict()))
+    assert [o["depthless"] for o in data["objects"]] == [True, False]
+    schema = json.loads((Path(__file__).resolve().parents[1] / "docs" / "scene_graph.schema.json").read_text())
+    assert not list(jsonschema.Draft202012Validator(schema).iter_errors(data))
+    assert [o.depthless for o in SceneGraph.from_dict(data).objects] == [True, False]
+    older = {**data, "objects": [{k: v for k, v in o.items() if k != "depthless"} for o in data["objects"]]}
+    assert not any(o.depthless for o in SceneGraph.from_dict(older).objects)  # 1.2 files: measured
+    assert to_networkx(graph).nodes["object:0"]["depthless"] is True
+    assert tools.object_record(sink)["depthless"] is True

@@ -189,7 +189,7 @@ def run_cluster(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                 feature=None if o["feature"] is None else np.asarray(o["feature"]),
                 fragment_ids=list(o["fragment_ids"]), num_observations=int(o["num_observations"]),
                 class_name=o.get("class_name"), class_score=float(o.get("class_score") or 0.0),
-                class_votes=dict(o.get("class_votes") or {})))
+                class_votes=dict(o.get("class_votes") or {}), depthless=bool(o.get("depthless", False))))
         place_nodes = [PlaceNode(
             id=pid, position_xyz=floor_xyz[k], description=ptext.get(pid, ""), region_id=mapping.get(pid),
             size_xy_m=tuple(size_m[k]), first_seen_s=max(0.0, (first_ns[k] - origin) / 1e9) if first_ns[k] >= 0

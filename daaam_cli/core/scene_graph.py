@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 
 FORMAT = "daaam.scene_graph"
-SCHEMA_VERSION = "1.2"  # 1.1: objects carry class_name, class_score, class_votes; 1.2: absent_since_s
+SCHEMA_VERSION = "1.3"  # 1.1: objects carry class_name, class_score, class_votes; 1.2: absent_since_s;
+# 1.3: depthless
 
 
 @dataclass
@@ -64,6 +65,7 @@ class ObjectNode:
     class_name: str | None = None  # COCO name from the detector's votes, None when unsupported
     class_score: float = 0.0  # the class's share of the object's votes
     class_votes: dict[str, float] = field(default_factory=dict)  # class name → summed vote weight
+    depthless: bool = False  # placed by triangulating detections, its surface unmeasured (map.depthless)
 
     def position_at(self, t_s: float) -> np.ndarray:
         """Best estimate of where the object was at ``t_s`` (trajectory, placements, else position)."""
@@ -183,7 +185,8 @@ class SceneGraph:
                 last_seen_s=last_seen, observation_timeline=timeline, history=history, placements=placements,
                 region_id=o.region_id, dynamic=o.dynamic, trajectory=traj, feature=o.feature,
                 fragment_ids=list(o.fragment_ids), num_observations=o.num_observations,
-                class_name=o.class_name, class_score=o.class_score, class_votes=dict(o.class_votes)))
+                class_name=o.class_name, class_score=o.class_score, class_votes=dict(o.class_votes),
+                depthless=o.depthless))
         places = [p for p in self.places if p.first_seen_s <= t_s]
         place_ids = {p.id for p in places}
         object_ids = {o.id for o in objects}
@@ -231,6 +234,7 @@ class SceneGraph:
                                 "absent_since_s": p.absent_since_s} for p in o.placements],
                 "region_id": o.region_id,
                 "dynamic": bool(o.dynamic),
+                "depthless": bool(o.depthless),
                 "trajectory": [[float(x) for x in row] for row in o.trajectory],
                 "fragment_ids": [int(f) for f in o.fragment_ids],
                 "num_observations": int(o.num_observations),
@@ -287,6 +291,7 @@ class SceneGraph:
             num_observations=int(o.get("num_observations", 0)),
             class_name=o.get("class_name"), class_score=float(o.get("class_score") or 0.0),
             class_votes={str(k): float(v) for k, v in (o.get("class_votes") or {}).items()},
+            depthless=bool(o.get("depthless", False)),
         ) for o in data.get("objects", [])]
         places = [PlaceNode(
             id=int(p["id"]), position_xyz=arr3(p["position_xyz"]), description=p.get("description", ""),

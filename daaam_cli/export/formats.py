@@ -131,6 +131,7 @@ def to_spark_dsg(graph: SceneGraph) -> Any:
             "first_observed_ns": ns(o.first_seen_s), "last_observed_ns": ns(o.last_seen_s),
             "observation_timeline": [[s, e] for s, e in o.observation_timeline],
             "dynamic": o.dynamic,
+            "depthless": o.depthless,
             "trajectory": [list(map(float, row)) for row in o.trajectory],
         })
         g.add_node("OBJECTS", dsg.NodeSymbol("O", o.id), attrs)

@@ -22,7 +22,7 @@ from daaam_cli.core.config_fields import config_hash
 from daaam_cli.core.geometry import invert_T
 
 FORMAT = "daaam.optimize.objects"
-SCHEMA_VERSION = "1.2"  # 1.1: class_name, class_score, class_votes; 1.2: absent_since_s
+SCHEMA_VERSION = "1.3"  # 1.1: class_name, class_score, class_votes; 1.2: absent_since_s; 1.3: depthless
 
 
 
@@ -104,6 +104,9 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
                      else [None] * len(frag_ids))  # map artifacts before 1.3 have no absences
         sighted_ns = (frags.column("sighting_stamps_ns").to_pylist() if "sighting_stamps_ns" in frags.column_names
                       else [None] * len(frag_ids))  # ... and before 1.4 no sightings
+        depthless = {int(f): bool(d) for f, d in zip(frag_ids, frags.column("depthless").to_pylist()
+                                                     if "depthless" in frags.column_names else [False] * len(frag_ids),
+                                                     strict=True)}  # ... and before 1.5 none placed without depth
         centroids = np.asarray(frags.column("centroid_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmin = np.asarray(frags.column("bbox_min_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
         bmax = np.asarray(frags.column("bbox_max_xyz").to_pylist(), dtype=np.float64).reshape(-1, 3)
@@ -231,6 +234,7 @@ def run_optimize(run_path: Path, cfg: Any, force: bool = False) -> StageOutcome:
             "absent_since_s": o.absent_since_s,
             "num_observations": o.num_observations,
             "dynamic": o.dynamic,
+            "depthless": all(depthless.get(int(f), False) for f in o.fragment_ids),
             "trajectory": [list(r) for r in o.trajectory],
             "feature": None if o.feature is None else np.asarray(o.feature).tolist(),
             "gt_ids": sorted({gt_ids[f] for f in o.fragment_ids if gt_ids.get(f, -1) >= 0}),

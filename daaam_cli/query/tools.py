@@ -50,6 +50,7 @@ def object_record(o: ObjectNode) -> dict[str, Any]:
                          else round(o.placements[-1].absent_since_s, 2)),
         "region_id": o.region_id,
         "dynamic": o.dynamic,
+        "depthless": o.depthless,  # placed by triangulation: its size and shape are the boxes' guess
         "trajectory": [[round(float(x), 3) for x in row] for row in o.trajectory[:: max(1, len(o.trajectory) // 20)]],
         "fragment_ids": [int(f) for f in o.fragment_ids],
         "num_observations": int(o.num_observations),

@@ -23,7 +23,8 @@ chair's seat and legs seen from behind, a bottle's top. A fragment lying all on 
 (``part_whole_min_attached``) whose *median* colour and brightness are the larger one's beneath
 it, and whose median chromaticity is the larger one's own, joins it whatever its mean colour: a
 leaky track of a table top that took in some of the book on it (the book's own track, lying on
-that leaky track, has the colour beneath it but not the track's own). Each fragment joins at most its best such
+that leaky track, has the colour beneath it but not the track's own); this only places a part
+no other parent takes. Each fragment joins at most its best such
 parent, so a part-of group is a tree whose every member lies on its
 parent's surface: two chairs side by side (touching along an edge) or a mug on a table (only
 its base near the top) stay apart. Part-of groups then enter the merging below as one

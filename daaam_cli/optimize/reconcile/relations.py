@@ -62,6 +62,7 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
     # parent → (a possible part, whether their colours agree, whether the part's class is only
     # outvoted, whether it must lie all on the parent: a slip of class or another shade)
     candidates: dict[int, list[tuple[int, bool, bool, bool]]] = {}
+    fallback: dict[int, list[tuple[int, bool, bool, bool]]] = {}  # ... by the colour beneath them
     for ia, a in enumerate(usable):
         fa = fragments[a]
         larger = (size > size[ia]) | ((size == size[ia]) & (np.arange(len(usable)) > ia))  # parents are larger
@@ -86,22 +87,28 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             if loose and not ((colours_agree and _alike(brightness(a), brightness(b), p.part_piece_max_brightness_ratio))
                               or beneath):
                 continue  # chromaticity alone does not tell white from black
-            if colours_agree or shade or beneath or p.part_duplicate_min_share > 0:
-                candidates.setdefault(b, []).append((a, colours_agree or shade or beneath, slip,
-                                                     slip or shade or loose or beneath))
+            if beneath:  # only for a part no other parent takes (it does not move settled parts)
+                fallback.setdefault(b, []).append((a, True, slip, True))
+            if (colours_agree or shade or p.part_duplicate_min_share > 0) and not (loose and beneath):
+                candidates.setdefault(b, []).append((a, colours_agree or shade, slip, slip or shade or loose))
     # each fragment's best parent: the largest attached share, the first index among equals. Parents
     # in index order, so each one's points are indexed once for all its candidate parts.
     best: dict[int, tuple[float, int, bool]] = {}
-    for b in sorted(candidates):
-        for a, colours_agree, slip, strict in candidates[b]:
-            least = max(p.part_min_attached_fraction, p.part_whole_min_attached) if strict else \
-                p.part_min_attached_fraction
-            floor = least if a not in best else max(least, float(np.nextafter(best[a][0], np.inf)))
-            attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)
-            if attached >= floor and (colours_agree or sets.share_near(
-                    b, a, p.part_attach_distance_m, at_least=p.part_duplicate_min_share) >= p.part_duplicate_min_share):
-                best[a] = (attached, b, slip)
-        sets.forget_tree(b)
+    for pairs, settled in ((candidates, set()), (fallback, None)):
+        settled = set(best) if settled is None else settled  # the parts the first pass placed
+        for b in sorted(pairs):
+            for a, colours_agree, slip, strict in pairs[b]:
+                if a in settled:
+                    continue
+                least = max(p.part_min_attached_fraction, p.part_whole_min_attached) if strict else \
+                    p.part_min_attached_fraction
+                floor = least if a not in best else max(least, float(np.nextafter(best[a][0], np.inf)))
+                attached = sets.share_near(a, b, p.part_attach_distance_m, at_least=floor)
+                if attached >= floor and (colours_agree or sets.share_near(
+                        b, a, p.part_attach_distance_m, at_least=p.part_duplicate_min_share)
+                        >= p.part_duplicate_min_share):
+                    best[a] = (attached, b, slip)
+            sets.forget_tree(b)
     if outvoted is not None:
         outvoted.update(a for a, (_, _, slip) in best.items() if slip)
     return {a: b for a, (_, b, _) in sorted(best.items())}

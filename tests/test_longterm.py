@@ -47,6 +47,29 @@ def test_a_place_seen_through_after_the_last_look_is_seen_empty_then():
     assert first_seen_empty(views, [mug[:5]], seen_at_2s, min_share=0.7, min_votes=10, every_s=0.0) == [None]
 
 
+def test_a_flat_book_taken_off_a_cabinet_is_seen_empty_within_the_absence_margin():
+    # A book 3 cm thick lying on a cabinet top: once it is taken away the camera sees the top
+    # 7 cm beyond the book's points along its rays (an oblique view). That is within the motion
+    # check's 10 cm margin but beyond map.lift.absence_through_margin_m (5 cm by default).
+    from daaam_cli.mapping.config import LiftConfig
+
+    rng = np.random.default_rng(1)
+    book = rng.uniform([-0.1, -0.1, 1.96], [0.1, 0.1, 1.97], (40, 3))
+    views = [_view(k, 1.965) for k in range(0, 50)] + [_view(k, 2.035) for k in range(50, 80)]
+    seen = np.array([2 * 10**9])
+    margin = LiftConfig().absence_through_margin_m
+    assert margin == 0.05
+    assert first_seen_empty(views, [book], seen, min_share=0.7, min_votes=10, every_s=0.0, through_margin_m=margin,
+                            consistent_margin_m=margin) == [5 * 10**9]
+    assert first_seen_empty(views, [book], seen, min_share=0.7, min_votes=10, every_s=0.0, through_margin_m=0.1,
+                            consistent_margin_m=0.05) == [None]
+    # the book still there, its returns 2 cm off either way (depth noise): never empty
+    noisy = [DepthView(k * 10**8, np.eye(4), K, (160, 120),
+                       (1.965 + rng.uniform(-0.02, 0.02, (15, 20))).astype(np.float32), 8) for k in range(80)]
+    assert first_seen_empty(noisy, [book], seen, min_share=0.7, min_votes=10, every_s=0.0, through_margin_m=margin,
+                            consistent_margin_m=margin) == [None]
+
+
 def test_a_flat_object_taken_away_is_seen_empty_by_the_colour_of_its_place():
     # A purple book lying on a blue cabinet, 2 m in front of the camera: taken away at 5 s, the depth
     # there hardly changes (the cabinet's top lies 3 cm behind), but the colour does. Seen empty at the

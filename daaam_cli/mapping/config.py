@@ -195,7 +195,13 @@ class LiftConfig:
     absence_min_share: float = field(default=0.7, metadata=doc(
         "Absence (a static fragment's place seen empty, the placements' absent_since_s): the first frame, at "
         "least a second after the fragment was last observed, in which at least this share of its voting "
-        "surface points are seen through (the margins of the motion check); 0 turns it off."))
+        "surface points are seen through (absence_through_margin_m); 0 turns it off."))
+    absence_through_margin_m: float = field(default=0.05, metadata=doc(
+        "Absence: a return farther than this beyond a surface point sees through it, metres (a return within "
+        "the smaller of this and motion_consistent_margin_m sees it still there). 0.05, not the motion "
+        "check's 0.1: a flat book taken off a cabinet leaves the cabinet top 5-10 cm behind its points along "
+        "the rays (the 30-minute sim's move #39 is then known); the static 7-Scenes kitchen shows no absence "
+        "at 0.05, one at 0.03."))
     absence_min_votes: int = field(default=10, metadata=doc(
         "Absence: ... and at least this many of its points see through (a glance at the place's edge does not count)."))
     absence_sample_points: int = field(default=48, metadata=doc(

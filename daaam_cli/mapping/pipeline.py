@@ -484,8 +484,9 @@ class MapStep:
             if lc.absence_colour_change > 0 else None
         found = first_seen_empty(self._views, pts, np.array([f.last_stamp_ns for f in static], np.int64),
                                  min_share=lc.absence_min_share, min_votes=lc.absence_min_votes,
-                                 every_s=lc.absence_every_s, through_margin_m=lc.motion_through_margin_m,
-                                 consistent_margin_m=lc.motion_consistent_margin_m, colour_points=coloured,
+                                 every_s=lc.absence_every_s, through_margin_m=lc.absence_through_margin_m,
+                                 consistent_margin_m=min(lc.motion_consistent_margin_m, lc.absence_through_margin_m),
+                                 colour_points=coloured,
                                  colour_change=lc.absence_colour_change, colour_min_blocks=lc.absence_colour_min_blocks,
                                  colour_views=lc.absence_colour_views)
         return {f.fragment_id: ns for f, ns in zip(static, found, strict=True) if ns is not None}

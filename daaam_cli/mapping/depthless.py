@@ -132,11 +132,10 @@ def box_rays(frame: RGBDFrame, boxes_xyxy: np.ndarray, class_ids: np.ndarray, sc
         uu, vv = np.meshgrid(us, vs)
         uu, vv = uu.ravel(), vv.ravel()
         rgb = frame.rgb[np.clip(vv.astype(np.int64), 0, h - 1), np.clip(uu.astype(np.int64), 0, w - 1)]
-        centre = _world_dirs(frame, np.array([(x0 + x1) / 2.0]), np.array([(y0 + y1) / 2.0]))[0]
-        k = frame.intrinsics
-        size = float(np.hypot((x1 - x0) / k.fx, (y1 - y0) / k.fy))
+        dirs = _world_dirs(frame, np.append(uu, (x0 + x1) / 2.0), np.append(vv, (y0 + y1) / 2.0))  # grid, centre
+        size = float(np.hypot((x1 - x0) / frame.intrinsics.fx, (y1 - y0) / frame.intrinsics.fy))
         out.append(BoxRay(int(frame.index), int(frame.stamp_ns), int(cid), float(score), (x0, y0, x1, y1),
-                          origin, centre, _world_dirs(frame, uu, vv), size, np.asarray(rgb, np.uint8).reshape(-1, 3)))
+                          origin, dirs[-1], dirs[:-1], size, np.asarray(rgb, np.uint8).reshape(-1, 3)))
     return out
 
 

@@ -39,6 +39,8 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
             light[k] = mean_brightness(fragments[k].points_rgb)
         return light[k]
 
+    looks: dict[int, tuple[np.ndarray, float]] = {}  # median looks, for the parents that need one
+
     def alike_where_attached(a: int, b: int) -> bool:
         """Whether part a lies all on parent b (``part_whole_min_attached``) and has, in its median
         colour and brightness, b's colour beneath it, and b's own chromaticity: a leaky track of a table top
@@ -52,7 +54,9 @@ def part_of_parents(fragments: list[FragmentRecord], p: ReconcileParams,
         under = sets.near(b, a, d)
         if rgb_a is None or rgb_b is None or not len(rgb_a) or not under.size:
             return False
-        look_a, beneath, whole = _median_look(rgb_a), _median_look(np.asarray(rgb_b)[under]), _median_look(rgb_b)
+        if b not in looks:
+            looks[b] = _median_look(rgb_b)
+        look_a, beneath, whole = _median_look(rgb_a), _median_look(np.asarray(rgb_b)[under]), looks[b]
         return _looks_alike(look_a, beneath, p) and bool(np.abs(look_a[0] - whole[0]).max() <= p.part_max_chroma_diff)
 
     lo = np.stack([fragments[k].bbox_min_xyz for k in usable])
@@ -216,6 +220,8 @@ def coplanar_parents(fragments: list[FragmentRecord], up_world: np.ndarray, p: R
     plane by its thickness; one of another colour differs in colour."""
     if p.coplanar_min_attached <= 0:
         return {}
+    from scipy.spatial import cKDTree
+
     up = np.asarray(up_world, dtype=np.float64)
     up = up / max(np.linalg.norm(up), 1e-12)
     sets = sets or PointSets(fragments)
@@ -228,6 +234,7 @@ def coplanar_parents(fragments: list[FragmentRecord], up_world: np.ndarray, p: R
     size = np.array([len(fragments[k].points_xyz) for k in usable])
     heights = {k: sets.points(k) @ up for k in usable}
     plane = horizontal_basis(up)
+    reach = p.part_attach_distance_m
     parents: dict[int, int] = {}
     for ia, a in enumerate(usable):
         h2, level, h98 = np.percentile(heights[a], [2.0, 50.0, 98.0])
@@ -236,7 +243,6 @@ def coplanar_parents(fragments: list[FragmentRecord], up_world: np.ndarray, p: R
         fa = fragments[a]
         across_a = _across(sets.points(a), plane)
         best: tuple[float, int] | None = None
-        reach = p.part_attach_distance_m
         touch = ((lo <= hi[ia] + reach) & (hi >= lo[ia] - reach)).all(axis=1)  # the boxes touch
         for ib in np.flatnonzero((size > size[ia]) & touch):
             b = usable[ib]
@@ -244,15 +250,13 @@ def coplanar_parents(fragments: list[FragmentRecord], up_world: np.ndarray, p: R
             in_plane = np.flatnonzero(np.abs(heights[b] - level) <= p.coplanar_height_tol_m)
             if in_plane.size < size[ia] or feature_cosine(fa, fb) < p.part_min_cosine or fragments_conflict(fa, fb, cp):
                 continue
-            if _across(sets.points(b)[in_plane], plane) < p.coplanar_min_parent_ratio * across_a:
+            plane_pts = sets.points(b)[in_plane]
+            if _across(plane_pts, plane) < p.coplanar_min_parent_ratio * across_a:
                 continue  # a surface this piece continues, not a neighbour of its size (two books side by side)
             ca, cb = chroma_of(fa.points_rgb), chroma_of(np.asarray(fb.points_rgb)[in_plane])
             if ca is not None and cb is not None and float(np.abs(ca - cb).max()) > p.part_max_chroma_diff:
                 continue
-            from scipy.spatial import cKDTree
-
-            plane_pts = sets.points(b)[in_plane]
-            d, near = cKDTree(plane_pts).query(sets.points(a), distance_upper_bound=p.part_attach_distance_m)
+            d, near = cKDTree(plane_pts).query(sets.points(a), distance_upper_bound=reach)
             touching = np.isfinite(d)
             attached = float(touching.mean())
             if attached < p.coplanar_min_attached or (best is not None and attached <= best[0]):

@@ -11,7 +11,7 @@ from daaam_cli.core.classes import ClassVoteParams
 from daaam_cli.core.scene_graph import ObjectNode, Placement, SceneGraph
 from daaam_cli.evaluate.longterm import load_events, longterm_metrics, present_at
 from daaam_cli.evaluate.memory import GroundTruthObject
-from daaam_cli.mapping.views import DepthView, first_seen_empty
+from daaam_cli.mapping.views import DepthView, first_seen_empty, last_seen_empty_before
 from daaam_cli.optimize.reconcile import ReconcileParams
 from daaam_cli.query.tools import object_record
 
@@ -45,6 +45,36 @@ def test_a_place_seen_through_after_the_last_look_is_seen_empty_then():
     assert first_seen_empty(hidden, [mug], seen_at_2s, min_share=0.7, min_votes=10) == [None]
     # a few points seen through at the edge of the view do not make it gone
     assert first_seen_empty(views, [mug[:5]], seen_at_2s, min_share=0.7, min_votes=10, every_s=0.0) == [None]
+
+
+def test_a_place_seen_through_before_the_first_look_was_empty_until_then():
+    """The mug put down at 5 s and first observed at 7 s: its place was last seen empty at 4.9 s, so
+    a sighting up to then was of something else; a mug there all along was never seen empty."""
+    rng = np.random.default_rng(0)
+    mug = rng.uniform([-0.1, -0.1, 1.95], [0.1, 0.1, 2.0], (40, 3))
+    views = [_view(k, 3.0) for k in range(0, 50)] + [_view(k, 2.0) for k in range(50, 80)]
+    first_at_7s = np.array([7 * 10**9])
+    test = {"min_share": 0.7, "min_votes": 10, "every_s": 0.0}
+    assert last_seen_empty_before(views, [mug], first_at_7s, **test) == [49 * 10**8]
+    # a view within a second of the first look does not count
+    assert last_seen_empty_before(views, [mug], np.array([55 * 10**8]), **test) == [44 * 10**8]
+    # views tested at most every 0.4 s (from the last one back): 7.9, 7.5, ... 5.1, 4.7 s
+    assert last_seen_empty_before(views, [mug], first_at_7s, **{**test, "every_s": 0.4}) == [47 * 10**8]
+    assert last_seen_empty_before([_view(k, 2.0) for k in range(0, 80)], [mug], first_at_7s, **test) == [None]
+    assert last_seen_empty_before(views, [mug], np.array([10**9]), **test) == [None]  # no view a second before
+
+
+def test_a_sighting_before_its_place_was_seen_empty_is_not_the_objects():
+    from daaam_cli.mapping.sightings import Sighting, SightingsConfig, assign_sightings
+
+    rng = np.random.default_rng(1)
+    book = rng.uniform([0.0, 0.0, 1.18], [0.2, 0.15, 1.22], (200, 3))
+    rgb = np.tile([245, 130, 20], (200, 1))
+    chroma = np.array([245, 130, 20]) / 395
+    at = [Sighting(k, k * 10**9, np.array([0.1, 0.07, 1.2]), chroma, 0.1, 2.0) for k in (10, 20, 30)]
+    cfg = SightingsConfig()
+    assert assign_sightings(at, [book], [rgb], [None], cfg)[0].tolist() == [10 * 10**9, 20 * 10**9, 30 * 10**9]
+    assert assign_sightings(at, [book], [rgb], [None], cfg, [20 * 10**9])[0].tolist() == [30 * 10**9]
 
 
 def test_a_flat_book_taken_off_a_cabinet_is_seen_empty_within_the_absence_margin():

@@ -190,3 +190,49 @@ def test_index_matches_a_partial_view_and_not_a_look_alike_beside_it():
     assert index.match(mug, red[:300]) is None  # on the table top, not the table top
     index.remove(1)
     assert index.match(half, red[: len(half)]) is None and len(index) == 0
+
+
+def test_a_glimpse_whose_place_is_seen_empty_later_is_kept(room, tmp_path):
+    """The box on the table glimpsed for half a second, then taken away: its glimpse becomes a
+    fragment (the old place is remembered) with the time its place was seen empty. A glimpse of a
+    box that is still there, one too short, one that moved while seen, or one gone a second later
+    (it passed through the view) stays out."""
+    from dataclasses import replace
+
+    from synth_room import default_boxes, render_sequence
+
+    from daaam_cli.mapping.views import make_view
+
+    gone = render_sequence("z_up", 48, boxes=[b for b in default_boxes() if b.instance_id != 3])
+    later = [replace(f, stamp_ns=f.stamp_ns + 40 * 10**9) for f in gone.frames]  # the robot back 40 s later
+
+    def glimpsed(path, views, frames=range(0, 5), instance=3):
+        step = _step(path)
+        _feed(step, room, 2, instance, frames)  # glimpsed: too short to be a fragment of its own
+        step._retire(2)
+        step._views = [make_view(f) for f in views]
+        return step
+
+    step = glimpsed(tmp_path / "a", later)
+    assert step._gone_glimpses() == {2}
+    step.cfg.revisit.gone_glimpses = False
+    assert step._gone_glimpses() == set()
+    step.cfg.revisit.gone_glimpses = True
+    frags = step.lifter.finalize(step.cfg.tracker.min_obs_per_track, keep=step._gone_glimpses())
+    assert [(f.track_id, f.num_obs) for f in frags] == [(2, 5)]
+    box = room.box_centres_world[3][0]
+    assert np.linalg.norm(frags[0].points_xyz.mean(axis=0) - box) < 0.1
+    assert 40.0e9 <= step._absences(frags)[frags[0].fragment_id] <= 40.5e9  # the first view back
+    # the box still there: its place is never seen empty, the glimpse stays out
+    step = glimpsed(tmp_path / "b", room.frames[5:])
+    assert step._gone_glimpses() == set()
+    assert step.lifter.finalize(step.cfg.tracker.min_obs_per_track, keep=step._gone_glimpses()) == []
+    # three looks are not enough to keep a glimpse (revisit.gone_glimpse_min_obs)
+    assert glimpsed(tmp_path / "c", later, frames=range(0, 3))._gone_glimpses() == set()
+    # seen empty 1.6 s after the glimpse: it passed through the view (revisit.gone_glimpse_min_gap_s)
+    step = glimpsed(tmp_path / "d", gone.frames[5:])
+    assert step._first_seen_empty([step.revisits.points(2)[0]], [step.lifter.last_stamp_ns(2)]) == [2 * 10**9]
+    assert step._gone_glimpses() == set()
+    # the mover, glimpsed while it crossed the floor, is gone from where it was: it moved while seen
+    step = glimpsed(tmp_path / "e", later, instance=5)
+    assert step.lifter.centre_spread_m(2) > 0.3 and step._gone_glimpses() == set()

@@ -345,6 +345,22 @@ map:
     # retrieval top-5 65.2 → 70.7 %, colour 92.1 → 94.0 %, precision 64.1 → 60.4 % (parts of objects
     # seen in short pieces are kept as objects of their own).
     join_glimpses: false
+    # A glimpse that no track took in and whose place a later frame saw empty (the absence test,
+    # map.lift.absence_*) becomes a fragment however short: an object glimpsed before it was taken
+    # away is remembered at its old place, with the time it was seen gone (the 30-minute sim's book
+    # #60, seen for 0.6 s on a shelf before it was moved).
+    gone_glimpses: true
+    # ... when it has at least this many observations, ...
+    gone_glimpse_min_obs: 4
+    # ... its smoothed centres lie within this of each other, metres (it stood still: a static box's
+    # centre shifts 0.1 m as the camera passes, a walking person's arm 0.2-0.5 m in half a second),
+    # ...
+    gone_glimpse_max_spread_m: 0.2
+    # ... and its place was seen empty no sooner than this after its last observation, seconds: one
+    # gone soon after the robot looked at it passed through the view. On the 30-minute sim, pieces of
+    # the walking person that stood still long enough were seen gone 1-19 s after; the book 632 s
+    # after.
+    gone_glimpse_min_gap_s: 30.0
     # Points closer than this to the other track's points coincide, metres.
     distance_m: 0.04
     # At least this share of the smaller track's points coincide with the larger's ...

@@ -12,7 +12,7 @@ The same calls serve the batch stage (feed every frame, finalize once) and a rea
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -182,6 +182,11 @@ class FragmentAccumulator:
         state = self._tracks.get(track_id)
         return 0 if state is None else len(state.frame_index)
 
+    def last_stamp_ns(self, track_id: int) -> int | None:
+        """The stamp of the track's last observation; None for an unknown or empty track."""
+        state = self._tracks.get(track_id)
+        return None if state is None or not state.stamp_ns else int(state.stamp_ns[-1])
+
     def frame_span(self, track_id: int) -> tuple[int, int] | None:
         """(first, last) frame index the track was observed in; None for an unknown or empty track."""
         state = self._tracks.get(track_id)
@@ -248,6 +253,12 @@ class FragmentAccumulator:
         see ``dynamic_threshold_m``); 0 for an unknown track."""
         state = self._tracks.get(track_id)
         return 0.0 if state is None else self._motion(state)[4]
+
+    def centre_spread_m(self, track_id: int) -> float:
+        """The largest distance between the track's smoothed centres (its size not taken off:
+        :meth:`displacement_m` does that); 0 for an unknown track."""
+        state = self._tracks.get(track_id)
+        return 0.0 if state is None else self._motion(state)[2]
 
     def _motion(self, state: _TrackState) -> tuple[np.ndarray, np.ndarray, float, float, float]:
         """(smoothed valid centroids, their observation indices, spread, size, displacement)."""
@@ -348,12 +359,13 @@ class FragmentAccumulator:
         state.pending_size = 0
 
     def finalize(self, min_obs: int | None = None, dynamic_threshold_m: float | None = None,
-                 track_ids: list[int] | None = None) -> list[Fragment]:
+                 track_ids: list[int] | None = None, keep: Collection[int] = ()) -> list[Fragment]:
         """Turn tracks into fragments and forget them.
 
         ``track_ids``: the tracks to finalize (default: all, e.g. at the end of a batch run;
         a realtime runner passes the tracks its tracker retired). Tracks with fewer than
-        ``min_obs`` observations, or with no observation that had usable depth, are dropped.
+        ``min_obs`` observations (unless in ``keep``), or with no observation that had usable depth,
+        are dropped.
         Fragment ids are assigned in order of first observation, continuing across calls.
         """
         cfg = self.config
@@ -364,7 +376,7 @@ class FragmentAccumulator:
         states.sort(key=lambda s: (s[1].frame_index[0] if s[1].frame_index else 0, s[0]))
         out = []
         for tid, state in states:
-            if len(state.frame_index) >= min_obs:
+            if len(state.frame_index) >= min_obs or tid in keep:
                 frag = self._build(tid, state, thr)
                 if frag is not None:
                     out.append(frag)

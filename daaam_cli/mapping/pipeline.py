@@ -29,7 +29,7 @@ from daaam_cli.mapping.revisit import RevisitIndex
 from daaam_cli.mapping.sightings import Sighting, assign_sightings
 from daaam_cli.mapping.stage_config import MapConfig
 from daaam_cli.mapping.track import TrackedSegment, Tracker
-from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, seen_through_votes
+from daaam_cli.mapping.views import DepthView, first_seen_empty, in_view, last_seen_empty_before, seen_through_votes
 
 _CLASS_PARAMS = ClassVoteParams()  # when the detector's votes of two tracks name different classes
 
@@ -81,6 +81,7 @@ class MapResult:
     sightings: int = 0  # segments too small to track (mapping.sightings), assigned or not
     revisit_joins: int = 0  # retired tracks folded into the finished track of their surface
     glimpses_taken_in: int = 0  # of those, joins that took in an earlier glimpse of the surface
+    gone_glimpses: int = 0  # glimpses kept as fragments: their place was seen empty later
     depthless: int = 0  # fragments placed by triangulating detections the depth had nothing of
 
     def fragment_gt_id(self, fragment: Fragment) -> int:
@@ -357,6 +358,24 @@ class MapStep:
             self.glimpses_taken_in += 1
             lift.close(into)
 
+    def _gone_glimpses(self) -> set[int]:
+        """The glimpses no track took in whose place a later frame saw empty (revisit.gone_glimpses):
+        an object glimpsed before it was taken away. They become fragments however short, so the
+        memory keeps the old place and when it was seen gone. A glimpse of a surface that is still
+        there is never seen through, and stays out; so does one that moved while it was seen, or
+        was gone within seconds (it passed through the view)."""
+        rc = self.cfg.revisit
+        if not rc.enabled or not rc.gone_glimpses:
+            return set()
+        lift = self.lifter
+        glimpses = sorted(g for g in self._glimpses
+                          if g in self.revisits and lift.num_observations(g) >= rc.gone_glimpse_min_obs
+                          and lift.centre_spread_m(g) <= rc.gone_glimpse_max_spread_m)
+        last_ns = [lift.last_stamp_ns(g) or 0 for g in glimpses]
+        found = self._first_seen_empty([self.revisits.points(g)[0] for g in glimpses], last_ns)
+        gap_ns = int(rc.gone_glimpse_min_gap_s * 1e9)
+        return {g for g, last, ns in zip(glimpses, last_ns, found, strict=True) if ns is not None and ns - last >= gap_ns}
+
     def resolve_track(self, track_id: int) -> int:
         """The track a (possibly merged) track id ended up in."""
         seen = set()
@@ -371,10 +390,12 @@ class MapStep:
         for info in getattr(self.tracker, "tracks", []):  # still live: they end here, and may be revisits too
             self._retire(info.track_id)
         self._take_in_glimpses()
+        gone = self._gone_glimpses()
         for row in self.rows:  # folded at retirement: the rows follow
             row.track_id = self.resolve_track(row.track_id)
         try:
-            fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m)
+            fragments = self.lifter.finalize(self.cfg.tracker.min_obs_per_track, self.cfg.lift.dynamic_threshold_m,
+                                             keep=gone)
         finally:
             self.lifter.cleanup()
         t = self._tick("finalize", t)
@@ -395,6 +416,7 @@ class MapStep:
         result.floor_fragments_dropped = dropped
         result.revisit_joins = self.revisit_joins
         result.glimpses_taken_in = self.glimpses_taken_in
+        result.gone_glimpses = len(gone)
 
         def fragment_of(track_id: int) -> int:
             return track_to_fragment.get(self.resolve_track(track_id), -1)
@@ -413,8 +435,11 @@ class MapStep:
         t = self._tick("absence", t)
         static = [f for f in fragments if not f.is_dynamic]
         sightings = self.sightings + self._glimpse_sightings(track_to_fragment) if self.cfg.sightings.enabled else []
+        empty_before = self._first_seen_empty([f.points_xyz for f in static], [f.first_stamp_ns for f in static],
+                                              backwards=True) if sightings else None
         stamps = assign_sightings(sightings, [f.points_xyz for f in static], [f.points_rgb for f in static],
-                                  [result.absent_since_ns.get(f.fragment_id) for f in static], self.cfg.sightings)
+                                  [result.absent_since_ns.get(f.fragment_id) for f in static], self.cfg.sightings,
+                                  empty_before)
         result.sighting_stamps_ns = {f.fragment_id: s for f, s in zip(static, stamps, strict=True) if s.size}
         result.sightings = len(sightings)
         self._tick("sightings", t)
@@ -471,25 +496,37 @@ class MapStep:
     def _absences(self, fragments: list[Fragment]) -> dict[int, int]:
         """Fragment id → the stamp its place was first seen empty (static fragments; see
         :func:`daaam_cli.mapping.views.first_seen_empty`)."""
-        lc = self.cfg.lift
         static = [f for f in fragments if not f.is_dynamic and len(f.points_xyz)]
-        if lc.absence_min_share <= 0 or not static:
-            return {}
-        def sample(f: Fragment, most: int) -> np.ndarray:
-            return np.linspace(0, len(f.points_xyz) - 1, min(len(f.points_xyz), most)).astype(np.int64)
-
-        pts = [np.asarray(f.points_xyz, np.float64)[sample(f, lc.absence_sample_points)] for f in static]
-        coloured = [(np.asarray(f.points_xyz, np.float64)[k], np.asarray(f.points_rgb)[k])
-                    for f in static for k in [sample(f, lc.absence_colour_sample_points)]] \
-            if lc.absence_colour_change > 0 else None
-        found = first_seen_empty(self._views, pts, np.array([f.last_stamp_ns for f in static], np.int64),
-                                 min_share=lc.absence_min_share, min_votes=lc.absence_min_votes,
-                                 every_s=lc.absence_every_s, through_margin_m=lc.absence_through_margin_m,
-                                 consistent_margin_m=min(lc.motion_consistent_margin_m, lc.absence_through_margin_m),
-                                 colour_points=coloured,
-                                 colour_change=lc.absence_colour_change, colour_min_blocks=lc.absence_colour_min_blocks,
-                                 colour_views=lc.absence_colour_views)
+        found = self._first_seen_empty([f.points_xyz for f in static], [f.last_stamp_ns for f in static],
+                                       [f.points_rgb for f in static])
         return {f.fragment_id: ns for f, ns in zip(static, found, strict=True) if ns is not None}
+
+    def _first_seen_empty(self, points_xyz: list[np.ndarray], seen_ns: list[int],
+                          points_rgb: list[np.ndarray] | None = None, backwards: bool = False) -> list[int | None]:
+        """For each surface (its points, when it was last observed): the stamp its place was first
+        seen empty, None when never (map.lift.absence_*; by colour too with ``points_rgb``). With
+        ``backwards`` (``seen_ns``: when it was first observed), the last stamp before that at which
+        it was seen empty (:func:`~daaam_cli.mapping.views.last_seen_empty_before`; depth only)."""
+        lc = self.cfg.lift
+        if lc.absence_min_share <= 0 or not points_xyz:
+            return [None] * len(points_xyz)
+
+        def sample(n: int, most: int) -> np.ndarray:
+            return np.linspace(0, n - 1, min(n, most)).astype(np.int64)
+
+        pts = [np.asarray(p, np.float64)[sample(len(p), lc.absence_sample_points)] for p in points_xyz]
+        coloured = [(np.asarray(p, np.float64)[k], np.asarray(c)[k])
+                    for p, c in zip(points_xyz, points_rgb, strict=True)
+                    for k in [sample(len(p), lc.absence_colour_sample_points)]] \
+            if lc.absence_colour_change > 0 and points_rgb is not None else None
+        depth_test = {"min_share": lc.absence_min_share, "min_votes": lc.absence_min_votes,
+                      "every_s": lc.absence_every_s, "through_margin_m": lc.absence_through_margin_m,
+                      "consistent_margin_m": min(lc.motion_consistent_margin_m, lc.absence_through_margin_m)}
+        if backwards:
+            return last_seen_empty_before(self._views, pts, np.array(seen_ns, np.int64), **depth_test)
+        return first_seen_empty(self._views, pts, np.array(seen_ns, np.int64), **depth_test, colour_points=coloured,
+                                colour_change=lc.absence_colour_change, colour_min_blocks=lc.absence_colour_min_blocks,
+                                colour_views=lc.absence_colour_views)
 
     def _seen_through(self, points_xyz: np.ndarray, last_seen_ns: np.ndarray) -> tuple[int, int]:
         lc = self.cfg.lift

@@ -20,7 +20,9 @@ that reach), the sighting no larger than
 hold a leak of its neighbour, whose colour is in its mean.)
 A sighting counts on that fragment's timeline (first and last seen) and nowhere else: not on
 its surface, its frames (the co-visibility tests) or its descriptions. A sighting after the
-fragment's place was seen empty (``absent_since``) does not count.
+fragment's place was seen empty (``absent_since``) does not count, nor one before a view that saw
+its place empty before the fragment was first observed (it was put there later: a sighting then
+was of the shelf it was put on, whose leak the fragment may hold).
 """
 
 from __future__ import annotations
@@ -85,9 +87,11 @@ def sightings_of(frame: RGBDFrame, masks: list[np.ndarray]) -> list[Sighting]:
 
 
 def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], points_rgb: list[np.ndarray],
-                     absent_since_ns: list[int | None], cfg: SightingsConfig) -> list[np.ndarray]:
-    """For each fragment (its points, their colours, when its place was seen empty): the sorted
-    stamps of the sightings that land on it (see the module docstring)."""
+                     absent_since_ns: list[int | None], cfg: SightingsConfig,
+                     empty_before_ns: list[int | None] | None = None) -> list[np.ndarray]:
+    """For each fragment (its points, their colours, when its place was seen empty after it was
+    last observed, and before it was first observed): the sorted stamps of the sightings that land
+    on it (see the module docstring)."""
     from scipy.spatial import cKDTree
 
     n = len(points_xyz)
@@ -125,6 +129,9 @@ def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], po
                 continue
             absent = absent_since_ns[k]
             if absent is not None and s.stamp_ns >= absent:
+                continue
+            before = empty_before_ns[k] if empty_before_ns is not None else None
+            if before is not None and s.stamp_ns <= before:
                 continue
             dk = float(d[owner_all[near] == k].min())
             if best is None or dk < best[0]:

@@ -140,6 +140,7 @@ def write_map_artifacts(run: RunDir, result: Any, cfg_hash: str, up_world: np.nd
         "fragments": len(frags),
         "revisit_joins": result.revisit_joins,
         "glimpses_taken_in": result.glimpses_taken_in,
+        "gone_glimpses": result.gone_glimpses,
         "sightings": result.sightings,
         "sightings_assigned": int(sum(len(v) for v in result.sighting_stamps_ns.values())),
         "dynamic_fragments": sum(bool(f.is_dynamic) for f in frags),

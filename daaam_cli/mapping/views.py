@@ -18,12 +18,15 @@ are asked of them at the end of the map stage:
   few centimetres behind where the book was. Views taken every ``absence_every_s`` also keep a
   coarse colour image (block means), and a place whose colour changed in two such views in a
   row, where the depth still shows a surface, is seen empty too. Only blocks inside the object's
-  projection vote (its edges blend into what lies around it).
+  projection vote (its edges blend into what lies around it);
+- **seen empty before** (:func:`last_seen_empty_before`): the same test backwards in time, the
+  last view before an object was first observed that looked through its place (it was not there
+  yet: it was put there later). A sighting before that is of something else.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -219,6 +222,17 @@ def first_seen_empty(views: list[DepthView], points_xyz: list[np.ndarray], last_
                     streak[k] = 0
         open_ &= ~empty
     return out
+
+
+def last_seen_empty_before(views: list[DepthView], points_xyz: list[np.ndarray], first_seen_ns: np.ndarray,
+                           **test: float) -> list[int | None]:
+    """For each surface (its points, the stamp it was first observed): the stamp of the last view
+    at least ``after_s`` earlier that saw its place empty, None when none did. The test of
+    :func:`first_seen_empty` (its depth votes; ``test`` takes its keywords but the colour ones) run
+    over the views backwards in time: their stamps negated, in reverse order."""
+    back = [replace(v, stamp_ns=-v.stamp_ns) for v in reversed(views)]
+    found = first_seen_empty(back, points_xyz, -np.asarray(first_seen_ns, np.int64), **test)  # type: ignore[arg-type]
+    return [None if ns is None else -ns for ns in found]
 
 
 def _pixels(view: DepthView, points_xyz: np.ndarray) -> np.ndarray:

@@ -64,7 +64,7 @@ def test_a_place_seen_through_before_the_first_look_was_empty_until_then():
     assert last_seen_empty_before(views, [mug], np.array([10**9]), **test) == [None]  # no view a second before
 
 
-def test_a_sighting_before_its_place_was_seen_empty_is_not_the_objects():
+def test_a_sighting_before_its_place_was_seen_empty_or_on_a_leak_is_not_the_objects():
     from daaam_cli.mapping.sightings import Sighting, SightingsConfig, assign_sightings
 
     rng = np.random.default_rng(1)
@@ -75,6 +75,13 @@ def test_a_sighting_before_its_place_was_seen_empty_is_not_the_objects():
     cfg = SightingsConfig()
     assert assign_sightings(at, [book], [rgb], [None], cfg)[0].tolist() == [10 * 10**9, 20 * 10**9, 30 * 10**9]
     assert assign_sightings(at, [book], [rgb], [None], cfg, [20 * 10**9])[0].tolist() == [30 * 10**9]
+    # the book's fragment holds some of the shelf under it: a sighting of the shelf's edge is not the book's
+    shelf = rng.uniform([0.0, 0.0, 1.10], [0.2, 0.02, 1.12], (60, 3))
+    pts, colours = np.concatenate([book, shelf]), np.concatenate([rgb, np.tile([235, 205, 30], (60, 1))])
+    edge = Sighting(5, 5 * 10**9, np.array([0.1, 0.01, 1.11]), np.array([235, 205, 30]) / 470, 0.1, 2.0)
+    assert assign_sightings([edge, at[0]], [pts], [colours], [None], cfg)[0].tolist() == [10 * 10**9]
+    assert assign_sightings([edge], [pts], [colours], [None], SightingsConfig(own_colour_max_diff=0.0))[0].tolist() \
+        == [5 * 10**9]
 
 
 def test_a_flat_book_taken_off_a_cabinet_is_seen_empty_within_the_absence_margin():

@@ -390,6 +390,12 @@ map:
     distance_per_m: 0.01
     # ... their mean chromaticities (r, g, b / (r + g + b)) differ by at most this ...
     max_chroma_diff: 0.04
+    # ... the fragment's points where it landed are of the fragment's own colour: their mean
+    # chromaticity within this of the fragment's median, when at least half its points are within this
+    # of it (a book's fragment holds some of the shelf under it, and a sighting of the shelf's edge,
+    # before the book was put there, is not the book's; a fragment half of one colour, half of another
+    # has no colour of its own); 0 turns it off ...
+    own_colour_max_diff: 0.08
     # ... and the sighting is at most this many times the fragment's largest side across.
     max_size_ratio: 2.5
     # Points of each fragment the test uses (evenly spaced through its point set).

@@ -14,7 +14,8 @@ At the end of the map stage (:func:`assign_sightings`) each sighting goes to the
 fragment whose points it lands on: a fragment point within ``distance_m`` (plus
 ``distance_per_m`` per metre of depth: depth noise grows with range) of its centroid, the
 colours agreeing (``max_chroma_diff`` of mean chromaticity, against the fragment's points within
-that reach), the sighting no larger than
+that reach, which must be of the fragment's own colour, ``own_colour_max_diff``: a sighting that
+lands on a leak of a neighbour is the neighbour's), the sighting no larger than
 ``max_size_ratio`` × the fragment's largest side; the nearest such fragment when several are.
 (The colour compared is that of the fragment's points where the sighting landed: a fragment may
 hold a leak of its neighbour, whose colour is in its mean.)
@@ -51,6 +52,12 @@ class SightingsConfig:
         "... plus this much per metre of the sighting's depth (depth noise grows with range), metres per metre."))
     max_chroma_diff: float = field(default=0.04, metadata=doc(
         "... their mean chromaticities (r, g, b / (r + g + b)) differ by at most this ..."))
+    own_colour_max_diff: float = field(default=0.08, metadata=doc(
+        "... the fragment's points where it landed are of the fragment's own colour: their mean chromaticity "
+        "within this of the fragment's median, when at least half its points are within this of it (a book's "
+        "fragment holds some of the shelf under it, and a sighting of the shelf's edge, before the book was put "
+        "there, is not the book's; a fragment half of one colour, half of another has no colour of its own); "
+        "0 turns it off ..."))
     max_size_ratio: float = field(default=2.5, metadata=doc(
         "... and the sighting is at most this many times the fragment's largest side across."))
     sample_points: int = field(default=2000, metadata=doc(
@@ -110,6 +117,12 @@ def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], po
     pts_all, owner_all = np.concatenate(sample), np.concatenate(owner)
     chroma_all = chromaticity(np.concatenate(colour))  # each point's
     side = np.array([float(np.max(np.ptp(p, axis=0))) if len(p) else 0.0 for p in points_xyz])
+    own = np.full((n, 3), np.nan)  # each fragment's own colour: its median chromaticity, when most points have it
+    for k in np.unique(owner_all):
+        c = chroma_all[owner_all == k]
+        median = np.median(c, axis=0)
+        if np.mean(np.abs(c - median).max(axis=1) <= cfg.own_colour_max_diff) >= 0.5:
+            own[k] = median
     tree = cKDTree(pts_all)
     c_xyz = np.stack([s.centroid_xyz for s in sightings])
     reach = cfg.distance_m + cfg.distance_per_m * np.array([s.depth_m for s in sightings])
@@ -123,8 +136,11 @@ def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], po
         best: tuple[float, int] | None = None
         for k in np.unique(owner_all[near]):
             mine = near[owner_all[near] == k]  # the colour where it landed: a fragment may hold a leak
-            if float(np.abs(chroma_all[mine].mean(axis=0) - s.chroma).max()) > cfg.max_chroma_diff:
+            there = chroma_all[mine].mean(axis=0)
+            if float(np.abs(there - s.chroma).max()) > cfg.max_chroma_diff:
                 continue
+            if cfg.own_colour_max_diff > 0 and float(np.abs(there - own[k]).max()) > cfg.own_colour_max_diff:
+                continue  # it landed on the leak of a neighbour (NaN, no colour of its own: never)
             if s.size_m > cfg.max_size_ratio * side[k]:
                 continue
             absent = absent_since_ns[k]

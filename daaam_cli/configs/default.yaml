@@ -358,9 +358,10 @@ map:
     gone_glimpse_max_spread_m: 0.2
     # ... and its place was seen empty no sooner than this after its last observation, seconds: one
     # gone soon after the robot looked at it passed through the view. On the 30-minute sim, pieces of
-    # the walking person that stood still long enough were seen gone 1-19 s after; the book 632 s
-    # after.
-    gone_glimpse_min_gap_s: 30.0
+    # the walking person that stood still long enough were seen gone 1-19 s after, the book 632 s
+    # after; on 600 s seed 1 a mug glimpsed at 1.8 s and taken away at 17.25 s, 25 s after (at 30 s
+    # its removal was not known).
+    gone_glimpse_min_gap_s: 20.0
     # Points closer than this to the other track's points coincide, metres.
     distance_m: 0.04
     # At least this share of the smaller track's points coincide with the larger's ...

@@ -61,10 +61,11 @@ class RevisitConfig:
     gone_glimpse_max_spread_m: float = field(default=0.2, metadata=doc(
         "... its smoothed centres lie within this of each other, metres (it stood still: a static box's centre "
         "shifts 0.1 m as the camera passes, a walking person's arm 0.2-0.5 m in half a second), ..."))
-    gone_glimpse_min_gap_s: float = field(default=30.0, metadata=doc(
+    gone_glimpse_min_gap_s: float = field(default=20.0, metadata=doc(
         "... and its place was seen empty no sooner than this after its last observation, seconds: one gone "
         "soon after the robot looked at it passed through the view. On the 30-minute sim, pieces of the walking "
-        "person that stood still long enough were seen gone 1-19 s after; the book 632 s after."))
+        "person that stood still long enough were seen gone 1-19 s after, the book 632 s after; on 600 s seed 1 a "
+        "mug glimpsed at 1.8 s and taken away at 17.25 s, 25 s after (at 30 s its removal was not known)."))
     distance_m: float = field(default=0.04, metadata=doc(
         "Points closer than this to the other track's points coincide, metres."))
     min_overlap: float = field(default=0.6, metadata=doc(

@@ -435,9 +435,10 @@ class MapStep:
         t = self._tick("absence", t)
         static = [f for f in fragments if not f.is_dynamic]
         sightings = self.sightings + self._glimpse_sightings(track_to_fragment) if self.cfg.sightings.enabled else []
-        empty_before = self._first_seen_empty([f.points_xyz for f in static], [f.first_stamp_ns for f in static],
+        static_xyz = [f.points_xyz for f in static]
+        empty_before = self._first_seen_empty(static_xyz, [f.first_stamp_ns for f in static],
                                               backwards=True) if sightings else None
-        stamps = assign_sightings(sightings, [f.points_xyz for f in static], [f.points_rgb for f in static],
+        stamps = assign_sightings(sightings, static_xyz, [f.points_rgb for f in static],
                                   [result.absent_since_ns.get(f.fragment_id) for f in static], self.cfg.sightings,
                                   empty_before)
         result.sighting_stamps_ns = {f.fragment_id: s for f, s in zip(static, stamps, strict=True) if s.size}

@@ -106,23 +106,21 @@ def assign_sightings(sightings: list[Sighting], points_xyz: list[np.ndarray], po
     if not sightings or n == 0:
         return out
     owner, sample, colour = [], [], []
+    own = np.full((n, 3), np.nan)  # each fragment's own colour: its median chromaticity, when most points have it
     for k, pts in enumerate(points_xyz):
         if len(pts):
             idx = np.linspace(0, len(pts) - 1, min(len(pts), cfg.sample_points)).astype(np.int64)
             sample.append(np.asarray(pts, np.float64)[idx])
-            colour.append(np.asarray(points_rgb[k], np.float64)[idx])
+            chroma = chromaticity(np.asarray(points_rgb[k], np.float64)[idx])  # each point's
+            colour.append(chroma)
             owner.append(np.full(idx.size, k, np.int64))
+            median = np.median(chroma, axis=0)
+            if np.mean(np.abs(chroma - median).max(axis=1) <= cfg.own_colour_max_diff) >= 0.5:
+                own[k] = median
     if not sample:
         return out
-    pts_all, owner_all = np.concatenate(sample), np.concatenate(owner)
-    chroma_all = chromaticity(np.concatenate(colour))  # each point's
+    pts_all, owner_all, chroma_all = np.concatenate(sample), np.concatenate(owner), np.concatenate(colour)
     side = np.array([float(np.max(np.ptp(p, axis=0))) if len(p) else 0.0 for p in points_xyz])
-    own = np.full((n, 3), np.nan)  # each fragment's own colour: its median chromaticity, when most points have it
-    for k in np.unique(owner_all):
-        c = chroma_all[owner_all == k]
-        median = np.median(c, axis=0)
-        if np.mean(np.abs(c - median).max(axis=1) <= cfg.own_colour_max_diff) >= 0.5:
-            own[k] = median
     tree = cKDTree(pts_all)
     c_xyz = np.stack([s.centroid_xyz for s in sightings])
     reach = cfg.distance_m + cfg.distance_per_m * np.array([s.depth_m for s in sightings])
